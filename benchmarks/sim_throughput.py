@@ -1,0 +1,131 @@
+"""Simulator throughput: env steps per second with random actions, after compilation.
+
+One env step = 0.1 s of simulated time, observation and events included, auto-reset on.
+
+    python benchmarks/sim_throughput.py                 # table, both scenarios, B = 1, 256, 4096
+    python benchmarks/sim_throughput.py --json          # one JSON object per line
+    python benchmarks/sim_throughput.py --batch 4096 --steps 200
+
+When highway-env is installed, the same run measures its `intersection-v0` (one env, a Python
+loop, as it is meant to be used) and prints the ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+
+from hybridhrl import AutoReset, IntersectionEnv
+
+
+def make_rollout(env, params, batch: int, steps: int):
+    """A jitted function key -> final carry that runs `steps` batched random-action steps."""
+    auto = AutoReset(env)
+    v_reset = jax.vmap(auto.reset, in_axes=(0, None))
+    v_step = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
+
+    def run(key):
+        key_reset, key_run = jax.random.split(key)
+        _, state = v_reset(jax.random.split(key_reset, batch), params)
+
+        def body(carry, _):
+            state, key, acc = carry
+            key, key_act, key_env = jax.random.split(key, 3)
+            action = jax.random.uniform(key_act, (batch, 2), minval=-1.0, maxval=1.0)
+            obs, state, reward, term, trunc, info = v_step(
+                jax.random.split(key_env, batch), state, action, params)
+            return (state, key, acc + reward.sum() + obs.sum()), None
+
+        (state, _, acc), _ = jax.lax.scan(body, (state, key_run, 0.0), None, length=steps)
+        return acc
+
+    return jax.jit(run)
+
+
+def measure(scenario: str, batch: int, steps: int, repeats: int = 3) -> dict:
+    env = IntersectionEnv(scenario)
+    params = env.default_params
+    run = make_rollout(env, params, batch, steps)
+    t0 = time.perf_counter()
+    jax.block_until_ready(run(jax.random.PRNGKey(0)))
+    compile_s = time.perf_counter() - t0
+    best = float("inf")
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(run(jax.random.PRNGKey(r + 1)))
+        best = min(best, time.perf_counter() - t0)
+    return {
+        "scenario": scenario,
+        "batch": batch,
+        "steps": steps,
+        "steps_per_s": batch * steps / best,
+        "seconds": best,
+        "compile_s": compile_s,
+        "backend": jax.default_backend(),
+    }
+
+
+def measure_highway_env(steps: int = 300) -> dict | None:
+    try:
+        import gymnasium as gym
+        import highway_env  # noqa: F401
+    except ImportError:
+        return None
+    env = gym.make("intersection-v0")
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    done_steps = 0
+    while done_steps < steps:
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        done_steps += 1
+        if term or trunc:
+            env.reset()
+    dt = time.perf_counter() - t0
+    # highway-env's default policy frequency is 1 Hz with 15 Hz simulation; report env steps
+    # and the simulated seconds so that the ratio is per simulated 0.1 s as well.
+    freq = env.unwrapped.config["policy_frequency"]
+    return {"scenario": "highway-env intersection-v0", "batch": 1, "steps": steps,
+            "steps_per_s": steps / dt, "sim_seconds_per_s": steps / freq / dt}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--scenario", choices=["left_turn", "go_straight", "both"], default="both")
+    ap.add_argument("--batch", type=int, nargs="+", default=[1, 256, 4096])
+    ap.add_argument("--steps", type=int, default=200, help="steps per timed run")
+    ap.add_argument("--json", action="store_true", help="print one JSON object per line")
+    args = ap.parse_args(argv)
+    scenarios = ["left_turn", "go_straight"] if args.scenario == "both" else [args.scenario]
+    rows = []
+    for sc in scenarios:
+        for b in args.batch:
+            steps = args.steps if b > 1 else max(args.steps, 1000)
+            row = measure(sc, b, steps)
+            rows.append(row)
+            if args.json:
+                print(json.dumps(row), flush=True)
+            else:
+                print(f"{sc:12s} batch {b:5d}: {row['steps_per_s']:14,.0f} steps/s "
+                      f"(compile {row['compile_s']:.1f} s)", flush=True)
+    hw = measure_highway_env()
+    if hw is not None:
+        best = max(r["steps_per_s"] for r in rows)
+        # Per simulated second: ours steps 0.1 s per step.
+        ratio = best * 0.1 / hw["sim_seconds_per_s"]
+        hw["ratio_sim_time"] = ratio
+        if args.json:
+            print(json.dumps(hw))
+        else:
+            print(f"highway-env intersection-v0: {hw['steps_per_s']:,.1f} steps/s "
+                  f"({hw['sim_seconds_per_s']:.1f} simulated s/s); hybridhrl is {ratio:,.0f}x "
+                  "faster in simulated time")
+    elif not args.json:
+        print("(highway-env not installed: pip install highway-env to compare)")
+
+
+if __name__ == "__main__":
+    main()

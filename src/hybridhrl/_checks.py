@@ -1,0 +1,53 @@
+"""Construction-time validation of numeric parameters (runs in Python, never inside jit)."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import numpy as np
+
+
+def _concrete(value):
+    """Return `value` as a numpy array, or None when it is a tracer (inside jit/vmap)."""
+    if isinstance(value, jax.core.Tracer):
+        return None
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+
+
+def check_range(
+    owner: str,
+    name: str,
+    value,
+    low: float = -math.inf,
+    high: float = math.inf,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> None:
+    """Raise ValueError naming `owner.name` and the allowed range when `value` is outside it.
+
+    Works on scalars and on arrays (a batch of params for vmap); skipped for tracers.
+    """
+    arr = _concrete(value)
+    if arr is None:
+        return
+    lo_ok = arr > low if low_open else arr >= low
+    hi_ok = arr < high if high_open else arr <= high
+    if not (np.all(np.isfinite(arr) | np.isinf(high)) and np.all(lo_ok & hi_ok)):
+        lo_br = "(" if low_open else "["
+        hi_br = ")" if high_open else "]"
+        raise ValueError(
+            f"{owner}.{name} = {value!r} is out of range; allowed {lo_br}{low}, {high}{hi_br}"
+        )
+
+
+def check_choice(owner: str, name: str, value, choices) -> None:
+    """Raise ValueError when `value` is not one of `choices`."""
+    if value not in choices:
+        raise ValueError(
+            f"{owner}.{name} = {value!r} is not allowed; choose one of {sorted(choices)}"
+        )

@@ -1,0 +1,92 @@
+"""The paper's observation (§IV-B), role-ordered, normalized, with padding flags.
+
+Layout of the `paper` vector (24 features):
+  ego (6):     speed / V_SCALE, accel / A_SCALE, (heading - pi/2) / pi,
+               x / LAT_SCALE (lateral offset from the centre), y / LON_SCALE (longitudinal),
+               wait_time / stuck_limit
+  3 targets x (6), in the scenario's role order (see scenarios/*.py):
+               present flag, speed / V_SCALE, accel / A_SCALE,
+               (heading - ego heading) / pi, distance to the ego / DIST_SCALE,
+               time-to-collision with the ego / TTC_MAX
+The `extended` vector appends, per target, the position in the ego frame (dx, dy) / DIST_SCALE,
+and for the ego its steering angle / max_steer and the lane-centre deviation / lane width
+(32 features). Missing targets are all zeros, flag included.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from hybridhrl.scenarios.base import NUM_TARGETS
+from hybridhrl.sim.layout import wrap_angle
+
+V_SCALE = 15.0  # [m/s]
+A_SCALE = 5.0  # [m/s^2]
+LAT_SCALE = 20.0  # [m]
+LON_SCALE = 50.0  # [m]
+DIST_SCALE = 50.0  # [m]
+TTC_MAX = 10.0  # [s] time-to-collision cap (no closing motion gives TTC_MAX)
+
+EGO_FEATURES = 6
+TARGET_FEATURES = 6
+EXTENDED_TARGET_FEATURES = 2
+EXTENDED_EGO_FEATURES = 2
+
+
+def observation_size(mode: str) -> int:
+    """Length of the observation vector for `mode` ('paper' or 'extended')."""
+    base = EGO_FEATURES + NUM_TARGETS * TARGET_FEATURES
+    if mode == "extended":
+        return base + NUM_TARGETS * EXTENDED_TARGET_FEATURES + EXTENDED_EGO_FEATURES
+    return base
+
+
+def time_to_collision(ex, ey, evx, evy, ox, oy, ovx, ovy, radius):
+    """Constant-velocity time until two cars come within `radius` of each other [s].
+
+    Solves |dp + dv t| = radius for the first t >= 0 (dp, dv: relative position and
+    velocity). 0 when already closer than `radius`; TTC_MAX when they never get that close
+    (so cars passing in adjacent lanes are not counted as a threat). Shapes broadcast.
+    """
+    dx, dy = ox - ex, oy - ey
+    dvx, dvy = ovx - evx, ovy - evy
+    a = dvx * dvx + dvy * dvy
+    b = 2.0 * (dx * dvx + dy * dvy)
+    c = dx * dx + dy * dy - radius * radius
+    disc = b * b - 4.0 * a * c
+    root = (-b - jnp.sqrt(jnp.maximum(disc, 0.0))) / jnp.maximum(2.0 * a, 1e-9)
+    hits = (disc > 0.0) & (root >= 0.0) & (a > 1e-9)
+    ttc = jnp.where(c <= 0.0, 0.0, jnp.where(hits, root, TTC_MAX))
+    return jnp.minimum(ttc, TTC_MAX)
+
+
+def build_observation(mode, ego, wait_time, stuck_limit, tgt, present, lane_dev, lane_width,
+                      max_steer):
+    """Assemble the normalized vector from ego and per-target quantities.
+
+    Args:
+      tgt: dict of per-target arrays of shape (3,): speed, accel, heading, dist, ttc, dx, dy.
+      present: bool (3,).
+    """
+    ego_feats = jnp.stack([
+        ego.speed / V_SCALE,
+        ego.accel / A_SCALE,
+        wrap_angle(ego.heading - jnp.pi / 2) / jnp.pi,
+        ego.x / LAT_SCALE,
+        ego.y / LON_SCALE,
+        wait_time / stuck_limit,
+    ])
+    p = present.astype(jnp.float32)
+    target_feats = jnp.stack([
+        p,
+        tgt["speed"] / V_SCALE,
+        tgt["accel"] / A_SCALE,
+        wrap_angle(tgt["heading"] - ego.heading) / jnp.pi,
+        tgt["dist"] / DIST_SCALE,
+        tgt["ttc"] / TTC_MAX,
+    ], axis=-1) * p[:, None]
+    parts = [ego_feats, target_feats.reshape(-1)]
+    if mode == "extended":
+        ext = jnp.stack([tgt["dx"], tgt["dy"]], axis=-1) / DIST_SCALE * p[:, None]
+        parts += [ext.reshape(-1), jnp.stack([ego.steer / max_steer, lane_dev / lane_width])]
+    return jnp.concatenate(parts).astype(jnp.float32)

@@ -1,0 +1,166 @@
+"""Environment settings: static shape-fixing `EnvConfig` and numeric, vmappable `EnvParams`."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+
+from hybridhrl._checks import check_choice, check_range
+from hybridhrl.scenarios.base import SCENARIO_NAMES, SceneParams, canonical_name
+from hybridhrl.sim.bicycle import EgoParams
+from hybridhrl.sim.idm import IDMParams
+from hybridhrl.sim.signal import SignalParams
+from hybridhrl.sim.traffic import TrafficParams
+
+OBSERVATION_MODES = ("paper", "extended")
+MAX_VEHICLE_SLOTS = 64
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Static settings that fix array shapes or code paths (changing one recompiles).
+
+    Attributes:
+      scenario: 'left_turn' or 'go_straight' (dashes accepted).
+      max_vehicles: number of background-vehicle slots, 1..64.
+      observation: 'paper' (the paper's features) or 'extended' (adds relative positions).
+    """
+
+    scenario: str = "left_turn"
+    max_vehicles: int = 12
+    observation: str = "paper"
+
+    def __post_init__(self):
+        object.__setattr__(self, "scenario", canonical_name(str(self.scenario)))
+        check_choice("EnvConfig", "scenario", self.scenario, SCENARIO_NAMES)
+        if not isinstance(self.max_vehicles, int) or isinstance(self.max_vehicles, bool):
+            raise ValueError(f"EnvConfig.max_vehicles = {self.max_vehicles!r} must be an integer")
+        check_range("EnvConfig", "max_vehicles", self.max_vehicles, 2, MAX_VEHICLE_SLOTS)
+        check_choice("EnvConfig", "observation", self.observation, OBSERVATION_MODES)
+
+
+class RewardParams(eqx.Module):
+    """Weights of the scalar default reward and of the per-layer hybrid reward terms."""
+
+    success_reward: float = 100.0
+    collision_penalty: float = 100.0
+    off_road_penalty: float = 100.0
+    timeout_penalty: float = 100.0
+    time_penalty: float = 0.2  # per step
+    jerk_limit: float = 10.0  # [m/s^3], per axis; penalized above it
+    jerk_penalty: float = 0.1  # per step and axis over the limit
+    lane_deviation_penalty: float = 0.1  # per metre of lane-centre deviation and step
+    unsafe_ttc: float = 1.5  # [s]; time-to-collision below this is unsafe
+    unsafe_penalty: float = 0.1  # per unsafe step
+
+    def __check_init__(self):
+        for f in dataclasses.fields(self):
+            check_range("RewardParams", f.name, getattr(self, f.name), 0.0)
+
+
+class EnvParams(eqx.Module):
+    """Numeric knobs of the world, the scenario randomization and the reward.
+
+    Every leaf may be a Python float or an array (for `jax.vmap` over params). Values are
+    checked when the object is built in Python; inside jit/vmap they are not re-checked.
+    """
+
+    dt: float = 0.1  # simulation step [s]
+    lane_width: float = 3.5  # [m]
+    arm_length: float = 80.0  # centre-to-arm-end distance [m]
+    stop_line_gap: float = 1.0  # stop line distance before the intersection box [m]
+    max_steps: int = 300  # episode limit [steps]; reaching it is a timeout
+    stuck_limit: float = 20.0  # total waiting time that counts as stuck (timeout) [s]
+    wait_speed: float = 0.5  # the ego is waiting below this speed [m/s]
+    goal_distance: float = 10.0  # success this far past the intersection box [m]
+    goal_heading_tol: float = 0.5  # |heading error| allowed at the goal [rad]
+    ego: EgoParams = EgoParams()
+    traffic: TrafficParams = TrafficParams()
+    signal: SignalParams = SignalParams()
+    scene: SceneParams = SceneParams()
+    reward: RewardParams = RewardParams()
+
+    def __check_init__(self):
+        o = "EnvParams"
+        check_range(o, "dt", self.dt, 0.0, 1.0, low_open=True)
+        check_range(o, "lane_width", self.lane_width, 0.0, 10.0, low_open=True)
+        check_range(o, "arm_length", self.arm_length, 4.0 * 10.0, 1000.0)
+        check_range(o, "stop_line_gap", self.stop_line_gap, 0.0, 20.0)
+        check_range(o, "max_steps", self.max_steps, 1, 1e7)
+        check_range(o, "stuck_limit", self.stuck_limit, 0.0, low_open=True)
+        check_range(o, "wait_speed", self.wait_speed, 0.0)
+        check_range(o, "goal_distance", self.goal_distance, 0.0)
+        check_range(o, "goal_heading_tol", self.goal_heading_tol, 0.0, 3.1416, low_open=True)
+
+
+_SCENARIO_DEFAULTS = {
+    "left_turn": {},
+    "go_straight": {"ego_distance_min": 10.0, "ego_distance_max": 40.0, "ego_speed_max": 6.0},
+}
+
+
+def _sub_structs(params: EnvParams):
+    return {
+        "ego": params.ego,
+        "traffic": params.traffic,
+        "idm": params.traffic.idm,
+        "signal": params.signal,
+        "scene": params.scene,
+        "reward": params.reward,
+    }
+
+
+def param_names(params: EnvParams | None = None) -> dict[str, str]:
+    """Every settable field name mapped to where it lives ('' = EnvParams itself)."""
+    params = params or EnvParams()
+    names = {f.name: "" for f in dataclasses.fields(params)
+             if not isinstance(getattr(params, f.name), eqx.Module)}
+    for where, sub in _sub_structs(params).items():
+        for f in dataclasses.fields(sub):
+            if not isinstance(getattr(sub, f.name), eqx.Module):
+                names.setdefault(f.name, where)
+    return names
+
+
+def replace_params(params: EnvParams, **overrides) -> EnvParams:
+    """A copy of `params` with fields replaced by flat names, e.g. density=30, dt=0.05.
+
+    Raises ValueError for an unknown name or a value out of range.
+    """
+    names = param_names(params)
+    unknown = sorted(set(overrides) - set(names))
+    if unknown:
+        raise ValueError(f"EnvParams has no field {unknown[0]!r}; known fields: {sorted(names)}")
+    groups: dict[str, dict] = {}
+    for key, value in overrides.items():
+        groups.setdefault(names[key], {})[key] = value
+    top = groups.pop("", {})
+    subs = _sub_structs(params)
+    idm_new = dataclasses.replace(subs["idm"], **groups.pop("idm", {}))
+    traffic_new = dataclasses.replace(subs["traffic"], idm=idm_new, **groups.pop("traffic", {}))
+    new_subs = {k: dataclasses.replace(subs[k], **v) for k, v in groups.items()}
+    return dataclasses.replace(params, traffic=traffic_new, **new_subs, **top)
+
+
+def default_params(scenario: str = "left_turn", **overrides) -> EnvParams:
+    """The calibrated defaults of `scenario`, with optional flat overrides."""
+    name = canonical_name(scenario)
+    check_choice("EnvConfig", "scenario", name, SCENARIO_NAMES)
+    merged = {**_SCENARIO_DEFAULTS[name], **overrides}
+    return replace_params(EnvParams(), **merged)
+
+
+__all__ = [
+    "EnvConfig",
+    "EnvParams",
+    "EgoParams",
+    "IDMParams",
+    "RewardParams",
+    "SceneParams",
+    "SignalParams",
+    "TrafficParams",
+    "default_params",
+    "param_names",
+    "replace_params",
+]

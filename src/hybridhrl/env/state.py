@@ -1,0 +1,20 @@
+"""The environment state pytree."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from hybridhrl.scenarios.base import Task
+from hybridhrl.sim.bicycle import EgoState
+from hybridhrl.sim.vehicles import Vehicles
+
+
+class EnvState(eqx.Module):
+    """Everything that changes during an episode (one scene; batch with vmap)."""
+
+    ego: EgoState
+    vehicles: Vehicles
+    task: Task
+    step: jnp.ndarray  # int32, steps taken in this episode
+    wait_time: jnp.ndarray  # total time the ego spent below `wait_speed` [s]

@@ -1,0 +1,69 @@
+"""Intelligent Driver Model (Treiber, Hennecke, Helbing 2000)."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from hybridhrl._checks import check_range
+
+GAP_FLOOR = 0.1  # [m] smallest gap used in the interaction term (avoids division by zero)
+FREE_GAP = 1e4  # [m] gap reported when there is no leader
+
+
+class IDMParams(eqx.Module):
+    """IDM constants shared by all background vehicles."""
+
+    max_accel: float = 1.5  # a [m/s^2]
+    comfort_decel: float = 2.0  # b [m/s^2]
+    max_decel: float = 8.0  # physical braking limit applied after IDM [m/s^2]
+    min_gap: float = 2.0  # s0 [m]
+    time_headway: float = 1.5  # T [s]
+    delta: float = 4.0  # acceleration exponent [-]
+
+    def __check_init__(self):
+        check_range("IDMParams", "max_accel", self.max_accel, 0.0, low_open=True)
+        check_range("IDMParams", "comfort_decel", self.comfort_decel, 0.0, low_open=True)
+        check_range("IDMParams", "max_decel", self.max_decel, 0.0, low_open=True)
+        check_range("IDMParams", "min_gap", self.min_gap, 0.0)
+        check_range("IDMParams", "time_headway", self.time_headway, 0.0)
+        check_range("IDMParams", "delta", self.delta, 0.0, low_open=True)
+
+
+def desired_gap(v, dv, p: IDMParams):
+    """IDM desired gap s*(v, dv) [m]; `dv` = v - v_leader (positive when closing)."""
+    dyn = v * p.time_headway + v * dv / (2.0 * jnp.sqrt(p.max_accel * p.comfort_decel))
+    return p.min_gap + jnp.maximum(dyn, 0.0)
+
+
+def idm_acceleration(v, v0, gap, dv, p: IDMParams):
+    """IDM acceleration [m/s^2], clipped below at -max_decel.
+
+    Args:
+      v: own speed [m/s], shape (...).
+      v0: desired speed [m/s] (> 0), shape (...).
+      gap: bumper-to-bumper gap to the leader [m] (FREE_GAP for none).
+      dv: approach rate v - v_leader [m/s].
+    """
+    free = 1.0 - (v / jnp.maximum(v0, 1e-3)) ** p.delta
+    interaction = (desired_gap(v, dv, p) / jnp.maximum(gap, GAP_FLOOR)) ** 2
+    acc = p.max_accel * (free - interaction)
+    return jnp.maximum(acc, -p.max_decel)
+
+
+def equilibrium_gap(v, v0, p: IDMParams):
+    """Closed-form steady-state gap for a platoon at speed `v` (dv = 0, acc = 0) [m]."""
+    return (p.min_gap + v * p.time_headway) / jnp.sqrt(1.0 - (v / v0) ** p.delta)
+
+
+def integrate_longitudinal(s, v, acc, dt):
+    """Ballistic update of arc length and speed; speed never goes below zero.
+
+    Returns (s_next, v_next, acc_applied): when the car would stop inside the step, it stops
+    exactly and the applied acceleration is the one that brings it to rest.
+    """
+    v_next = v + acc * dt
+    stops = v_next < 0.0
+    acc_applied = jnp.where(stops, -v / dt, acc)
+    ds = jnp.where(stops, 0.5 * v * dt, v * dt + 0.5 * acc * dt * dt)
+    return s + ds, jnp.maximum(v_next, 0.0), acc_applied

@@ -1,0 +1,48 @@
+"""Background vehicles in fixed-size arrays with a valid mask."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from hybridhrl.sim.layout import Layout, pose_on_route
+
+
+class Vehicles(eqx.Module):
+    """Background vehicles of one scene; every array has shape (..., max_vehicles).
+
+    A vehicle lives on a route and is described by its arc length `s` along it.
+    Invalid slots are ignored by every computation (their values are arbitrary but finite).
+    """
+
+    route: jnp.ndarray  # int32 route id
+    s: jnp.ndarray  # arc length of the vehicle centre along its route [m]
+    speed: jnp.ndarray  # [m/s], >= 0
+    accel: jnp.ndarray  # last applied acceleration [m/s^2]
+    desired_speed: jnp.ndarray  # IDM v0 [m/s]
+    length: jnp.ndarray  # [m]
+    width: jnp.ndarray  # [m]
+    valid: jnp.ndarray  # bool, slot holds a vehicle
+    held: jnp.ndarray  # bool, vehicle stands still for the whole episode (a blocker)
+    recycle: jnp.ndarray  # bool, slot re-enters at its route start after leaving the scene
+    entry_gap: jnp.ndarray  # spacing this slot needs behind the last car to re-enter [m]
+
+
+def empty_vehicles(num: int) -> Vehicles:
+    """`num` invalid slots."""
+    z = jnp.zeros(num, jnp.float32)
+    f = jnp.zeros(num, bool)
+    return Vehicles(
+        route=jnp.zeros(num, jnp.int32), s=z, speed=z, accel=z, desired_speed=z + 10.0,
+        length=z + 4.5, width=z + 1.8, valid=f, held=f, recycle=f, entry_gap=z + 20.0,
+    )
+
+
+def vehicle_poses(layout: Layout, veh: Vehicles):
+    """World pose (x, y, heading) of each slot, each shape (..., max_vehicles)."""
+    return pose_on_route(layout.routes, veh.route, veh.s)
+
+
+def vehicle_velocity(heading, speed):
+    """World velocity components (vx, vy) [m/s]."""
+    return speed * jnp.cos(heading), speed * jnp.sin(heading)
