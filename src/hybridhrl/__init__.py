@@ -12,6 +12,15 @@ from hybridhrl.env import (  # noqa: E402
     replace_params,
 )
 
+try:  # Gymnasium is an optional extra: register the ids when it is installed.
+    import gymnasium as _gymnasium  # noqa: F401
+except ImportError:  # pragma: no cover
+    pass
+else:
+    from hybridhrl.env.gym_registration import register_envs as _register_envs
+
+    _register_envs()
+
 __all__ = [
     "AutoReset",
     "EnvConfig",

@@ -1,0 +1,74 @@
+"""Gymnasium adapter throughput: the jitted vector env vs a Python loop of single envs.
+
+    python benchmarks/gym_vector.py [--num-envs 1024] [--steps 200] [--json]
+
+Both run the same scenario and action level with random actions; the single envs are stepped
+one after another in Python (as `gymnasium.vector.SyncVectorEnv` would), the vector env in one
+jitted call per step. Reports env steps per second and the ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import hybridhrl  # noqa: F401  (registers the ids)
+
+
+def vector_rate(env_id, level, num_envs, steps):
+    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                        action_level=level)
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    venv.step(_actions(venv.single_action_space, rng, num_envs))  # compile
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        venv.step(_actions(venv.single_action_space, rng, num_envs))
+    return num_envs * steps / (time.perf_counter() - t0)
+
+
+def single_rate(env_id, level, steps):
+    env = gym.make(env_id, action_level=level)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    env.step(env.action_space.sample())  # compile
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - t0)
+
+
+def _actions(space, rng, n):
+    if isinstance(space, gym.spaces.Box):
+        return rng.uniform(-1, 1, size=(n, *space.shape)).astype(np.float32)
+    return rng.integers(0, space.n, size=n)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--env-id", default="hybridhrl/LeftTurn-v0")
+    ap.add_argument("--action-level", default="continuous")
+    ap.add_argument("--num-envs", type=int, default=1024)
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--single-steps", type=int, default=500)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    vec = vector_rate(args.env_id, args.action_level, args.num_envs, args.steps)
+    single = single_rate(args.env_id, args.action_level, args.single_steps)
+    row = {"env_id": args.env_id, "action_level": args.action_level, "num_envs": args.num_envs,
+           "vector_steps_per_s": vec, "single_loop_steps_per_s": single, "ratio": vec / single}
+    if args.json:
+        print(json.dumps(row))
+    else:
+        print(f"{args.env_id} [{args.action_level}] vector B={args.num_envs}: {vec:,.0f} steps/s; "
+              f"single-env loop: {single:,.0f} steps/s; ratio {vec / single:,.0f}x")
+
+
+if __name__ == "__main__":
+    main()

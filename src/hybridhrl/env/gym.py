@@ -1,0 +1,326 @@
+"""Gymnasium environments over the functional env, at the action level of your choice.
+
+    import gymnasium as gym
+    import hybridhrl  # registers the ids
+    env = gym.make("hybridhrl/LeftTurn-v0", action_level="behavior")
+    venv = gym.make_vec("hybridhrl/GoStraight-v0", num_envs=1024,
+                        vectorization_mode="vector_entry_point", action_level="discrete")
+
+Action levels (each is one layer of the HybridHRL hierarchy):
+  continuous  Box([-1, 1]^2): throttle/brake and steering.
+  discrete    Discrete(throttle_bins * steering_bins): index = i_throttle * steering_bins +
+              i_steering, bins evenly spaced in [-1, 1].
+  behavior    Discrete(2): the option (0 WAIT/FOLLOW, 1 GO/LANE_CHANGE); the built-in
+              controller (hybridhrl.agents.rule.option_action) drives it.
+  waypoint    Discrete(2 * K): index = option * K + waypoint, K the waypoint grid size; the
+              built-in PID tracks the chosen waypoint of that option's reference path.
+
+Observations are the env's normalized vector (see hybridhrl.env.observation), float32 in
+[-OBS_BOUND, OBS_BOUND] (clipped there; the features stay well inside in practice).
+`info` holds the event flags, the step signals, the option used and the per-layer hybrid rewards
+(`reward_behavior`, `reward_throttle`, `reward_steering`). The reward is the env's scalar
+default reward. Flat levels (continuous, discrete) have no option; their per-layer rewards are
+computed as if the conservative option were active.
+
+Seeding: `reset(seed=s)` makes PRNGKey(s) the env's key chain; each step splits it. The vector
+env gives sub-env i the seed s + i and the same chain, so it matches B single envs step for
+step. The vector env resets finished sub-envs in the same step (Gymnasium's SAME_STEP
+autoreset mode): `info["final_obs"]` and `info["_final_obs"]` hold the last observation.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from hybridhrl.env.env import IntersectionEnv
+from hybridhrl.env.params import EnvConfig, default_params
+from hybridhrl.train.hybrid_reward import CONSERVATIVE, hybrid_reward
+
+ACTION_LEVELS = ("continuous", "discrete", "behavior", "waypoint")
+OBS_BOUND = 10.0
+ACTION_TOLERANCE = 1e-6  # continuous actions may exceed [-1, 1] by this much (float rounding)
+_INFO_FLOAT_KEYS = ("jerk_long", "jerk_lat", "lane_deviation", "min_ttc", "speed", "accel",
+                    "steer")
+_INFO_BOOL_KEYS = ("collision", "off_road", "timeout", "success", "stuck")
+
+
+class _Core:
+    """The jitted pure pieces shared by the single and the vector env."""
+
+    def __init__(self, scenario, action_level, max_vehicles, observation, throttle_bins,
+                 steering_bins, waypoint_grid, params_overrides):
+        if action_level not in ACTION_LEVELS:
+            raise ValueError(f"action_level = {action_level!r} is not allowed; choose one of "
+                             f"{list(ACTION_LEVELS)}")
+        for name, bins in (("throttle_bins", throttle_bins), ("steering_bins", steering_bins)):
+            if not isinstance(bins, int) or bins < 2:
+                raise ValueError(f"{name} = {bins!r} must be an integer >= 2")
+        self.env = IntersectionEnv(EnvConfig(scenario=scenario, max_vehicles=max_vehicles,
+                                             observation=observation))
+        self.scenario = self.env.config.scenario
+        self.params = default_params(self.scenario, **params_overrides)
+        self.level = action_level
+        self.throttle_values = jnp.linspace(-1.0, 1.0, throttle_bins)
+        self.steering_values = jnp.linspace(-1.0, 1.0, steering_bins)
+        self.grid = None
+        self.ctrl = None
+        if action_level in ("behavior", "waypoint"):
+            from hybridhrl.agents.pid import ControllerParams
+
+            self.ctrl = ControllerParams()
+        if action_level == "waypoint":
+            from hybridhrl.agents.waypoints import WaypointGrid, num_waypoints
+
+            self.grid = waypoint_grid or WaypointGrid()
+            self.num_waypoints = num_waypoints(self.grid)
+        self.reset_fn = jax.jit(self._reset)
+        self.step_fn = jax.jit(self._step)
+        self.v_reset_fn = jax.jit(jax.vmap(self._reset))
+        self.v_step_fn = jax.jit(jax.vmap(self._step_autoreset))
+
+    # ----------------------------------------------------------------- spaces
+    def action_space(self) -> gym.Space:
+        if self.level == "continuous":
+            return gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        if self.level == "discrete":
+            return gym.spaces.Discrete(len(self.throttle_values) * len(self.steering_values))
+        if self.level == "behavior":
+            return gym.spaces.Discrete(2)
+        return gym.spaces.Discrete(2 * self.num_waypoints)
+
+    def observation_space(self) -> gym.Space:
+        n = self.env.observation_size
+        return gym.spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n,), dtype=np.float32)
+
+    def check_action(self, action, space: gym.Space):
+        """The action as a numpy array, or ValueError when it is malformed or out of range."""
+        if isinstance(space, gym.spaces.Box):
+            arr = np.asarray(action, dtype=np.float64)
+            if arr.shape != space.shape:
+                raise ValueError(f"action has shape {arr.shape}; expected {space.shape} "
+                                 "(throttle/brake, steering)")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"action {arr.tolist()} contains NaN or inf")
+            if np.any(np.abs(arr) > 1.0 + ACTION_TOLERANCE):
+                raise ValueError(f"action {arr.tolist()} is out of range; allowed [-1, 1]")
+            return arr.astype(np.float32)
+        arr = np.asarray(action)
+        if arr.shape != () or not np.issubdtype(arr.dtype, np.integer):
+            whole_float = (arr.shape == () and np.issubdtype(arr.dtype, np.floating)
+                           and float(arr).is_integer())
+            if whole_float:
+                arr = arr.astype(np.int64)
+            else:
+                raise ValueError(f"action {action!r} must be a single integer in "
+                                 f"[0, {space.n - 1}]")
+        if not 0 <= int(arr) < space.n:
+            raise ValueError(f"action {int(arr)} is out of range; allowed [0, {space.n - 1}]")
+        return np.int32(arr)
+
+    # ----------------------------------------------------------------- pure functions
+    def _decode(self, action, state):
+        """Level action -> (continuous action (2,), option int32)."""
+        if self.level == "continuous":
+            return jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0), jnp.int32(CONSERVATIVE)
+        if self.level == "discrete":
+            ns = len(self.steering_values)
+            a = jnp.asarray(action, jnp.int32)
+            cont = jnp.stack([self.throttle_values[a // ns], self.steering_values[a % ns]])
+            return cont, jnp.int32(CONSERVATIVE)
+        if self.level == "behavior":
+            from hybridhrl.agents.rule import option_action
+
+            option = jnp.asarray(action, jnp.int32)
+            cont = option_action(self.scenario, option, state, self.params, self.ctrl)
+            return jnp.asarray(cont, jnp.float32), option
+        from hybridhrl.agents.waypoints import waypoint_action, waypoint_targets
+
+        a = jnp.asarray(action, jnp.int32)
+        option = a // self.num_waypoints
+        targets = waypoint_targets(self.scenario, option, state, self.params, self.grid)
+        cont = waypoint_action(state, self.params, targets[a % self.num_waypoints], self.ctrl)
+        return jnp.asarray(cont, jnp.float32), option
+
+    def _reset(self, key):
+        """key -> (next chain key, obs, state)."""
+        key, key_reset = jax.random.split(key)
+        obs, state = self.env.reset(key_reset, self.params)
+        return key, jnp.clip(obs, -OBS_BOUND, OBS_BOUND), state
+
+    def _step(self, key, state, action):
+        """One transition. Returns (next chain key, obs, state, reward, term, trunc, info)."""
+        key, key_step = jax.random.split(key)
+        cont, option = self._decode(action, state)
+        obs, state, reward, term, trunc, info = self.env.step(key_step, state, cont, self.params)
+        layers = hybrid_reward(info, option, self.params.reward)
+        info = {k: info[k] for k in _INFO_FLOAT_KEYS + _INFO_BOOL_KEYS}
+        info.update({f"reward_{k}": v for k, v in layers.items()})
+        info["option"] = option
+        return key, jnp.clip(obs, -OBS_BOUND, OBS_BOUND), state, reward, term, trunc, info
+
+    def _step_autoreset(self, key, state, action):
+        key, obs, state, reward, term, trunc, info = self._step(key, state, action)
+        done = term | trunc
+        key_after, obs_reset, state_reset = self._reset(key)
+        info["final_obs"] = obs
+        state = jax.tree_util.tree_map(lambda r, s: jnp.where(done, r, s), state_reset, state)
+        return (jnp.where(done, key_after, key), jnp.where(done, obs_reset, obs), state, reward,
+                term, trunc, info)
+
+
+def _to_python_info(info) -> dict:
+    out = {}
+    for k, v in info.items():
+        v = np.asarray(v)
+        if k in _INFO_BOOL_KEYS:
+            out[k] = bool(v)
+        elif k == "option":
+            out[k] = int(v)
+        else:
+            out[k] = float(v)
+    return out
+
+
+class HybridHRLEnv(gym.Env):
+    """One scenario as a `gymnasium.Env` (numpy in and out)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, scenario: str = "left_turn", action_level: str = "continuous",
+                 render_mode: str | None = None, max_vehicles: int = 12,
+                 observation: str = "paper", throttle_bins: int = 9, steering_bins: int = 9,
+                 waypoint_grid=None, **params_overrides):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode = {render_mode!r} is not supported; use 'rgb_array' "
+                             "or None")
+        self._core = _Core(scenario, action_level, max_vehicles, observation, throttle_bins,
+                           steering_bins, waypoint_grid, params_overrides)
+        self.render_mode = render_mode
+        self.action_space = self._core.action_space()
+        self.observation_space = self._core.observation_space()
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / float(
+            self._core.params.dt)))}
+        self._key = None
+        self._state = None
+
+    @property
+    def params(self):
+        return self._core.params
+
+    @property
+    def sim_state(self):
+        """The functional env's state (an `EnvState`), for inspection and rendering."""
+        return self._state
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None or self._key is None:
+            chain_seed = seed if seed is not None else int(self.np_random.integers(2**31 - 1))
+            self._key = jax.random.PRNGKey(chain_seed)
+        self._key, obs, self._state = self._core.reset_fn(self._key)
+        return np.asarray(obs), {}
+
+    def step(self, action):
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        act = self._core.check_action(action, self.action_space)
+        self._key, obs, self._state, reward, term, trunc, info = self._core.step_fn(
+            self._key, self._state, act)
+        return (np.asarray(obs), float(reward), bool(term), bool(trunc), _to_python_info(info))
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self._state is None:
+            return None
+        from hybridhrl.env.render import render_frame
+
+        return render_frame(self._core.env, self._state, self._core.params)
+
+
+class HybridHRLVectorEnv(VectorEnv):
+    """B copies of a scenario stepped in one jitted, vmapped call (SAME_STEP autoreset)."""
+
+    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int = 1, scenario: str = "left_turn",
+                 action_level: str = "continuous", render_mode: str | None = None,
+                 max_vehicles: int = 12, observation: str = "paper", throttle_bins: int = 9,
+                 steering_bins: int = 9, waypoint_grid=None, **params_overrides):
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs = {num_envs!r} must be an integer >= 1")
+        self._core = _Core(scenario, action_level, max_vehicles, observation, throttle_bins,
+                           steering_bins, waypoint_grid, params_overrides)
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self.single_action_space = self._core.action_space()
+        self.single_observation_space = self._core.observation_space()
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
+                                                              num_envs)
+        self._keys = None
+        self._state = None
+        self._rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        if seed is None:
+            seed = int(self._rng.integers(2**31 - 1 - self.num_envs))
+        seeds = list(seed) if isinstance(seed, (list, tuple)) else [seed + i for i in
+                                                                    range(self.num_envs)]
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"seed list has {len(seeds)} entries; expected {self.num_envs}")
+        keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+        self._keys, obs, self._state = self._core.v_reset_fn(keys)
+        return np.asarray(obs), {}
+
+    def _check_actions(self, actions):
+        arr = np.asarray(actions)
+        single = self.single_action_space
+        if isinstance(single, gym.spaces.Box):
+            expected = (self.num_envs, *single.shape)
+            if arr.shape != expected:
+                raise ValueError(f"actions have shape {arr.shape}; expected {expected}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError("actions contain NaN or inf")
+            if np.any(np.abs(arr) > 1.0 + ACTION_TOLERANCE):
+                raise ValueError("actions out of range; allowed [-1, 1]")
+            return arr.astype(np.float32)
+        if arr.shape != (self.num_envs,):
+            raise ValueError(f"actions have shape {arr.shape}; expected ({self.num_envs},)")
+        if not np.issubdtype(arr.dtype, np.integer):
+            if np.issubdtype(arr.dtype, np.floating) and np.all(np.mod(arr, 1) == 0):
+                arr = arr.astype(np.int64)
+            else:
+                raise ValueError(f"actions must be integers in [0, {single.n - 1}]")
+        if np.any((arr < 0) | (arr >= single.n)):
+            raise ValueError(f"actions out of range; allowed [0, {single.n - 1}]")
+        return arr.astype(np.int32)
+
+    def step(self, actions):
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        acts = self._check_actions(actions)
+        self._keys, obs, self._state, reward, term, trunc, info = self._core.v_step_fn(
+            self._keys, self._state, jnp.asarray(acts))
+        term, trunc = np.asarray(term), np.asarray(trunc)
+        infos = {k: np.asarray(v) for k, v in info.items()}
+        done = term | trunc
+        infos["final_obs"] = np.where(done[:, None], infos["final_obs"], 0.0).astype(np.float32)
+        infos["_final_obs"] = done
+        return np.asarray(obs), np.asarray(reward), term, trunc, infos
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self._state is None:
+            return None
+        from hybridhrl.env.render import render_frame
+
+        return tuple(
+            render_frame(self._core.env, jax.tree_util.tree_map(lambda a, i=i: a[i], self._state),
+                         self._core.params)
+            for i in range(self.num_envs)
+        )
+
+
+from hybridhrl.env.gym_registration import ENV_IDS, register_envs  # noqa: E402,F401
