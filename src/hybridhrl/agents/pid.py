@@ -1,0 +1,86 @@
+"""Low-level controllers: pure-pursuit steering and a proportional speed controller.
+
+Both are stateless pure JAX functions of the ego state and a target, so they serve the rule
+baseline and the three-layer agent's bottom layer alike (jit- and vmap-able, one scene).
+
+Steering (pure pursuit on the rear axle): for a target point at distance `l_d` and bearing
+`alpha` from the rear axle, the front-wheel angle is `delta = atan(2 L sin(alpha) / l_d)`.
+Speed: commanded acceleration `k_p (v_target - v)`, rate-limited to `jerk_limit` and mapped to
+the throttle/brake input with the ego's acceleration and braking limits.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from hybridhrl._checks import check_range
+from hybridhrl.sim.bicycle import EgoParams, EgoState
+from hybridhrl.sim.layout import wrap_angle
+
+MIN_LOOKAHEAD = 1.0  # [m] floor of the pure-pursuit look-ahead distance
+STOP_SPEED = 0.1  # [m/s] a target speed at or below this means "stop"
+STOP_DECEL = 2.5  # [m/s^2] least braking applied when asked to stop (no creeping to a halt)
+
+
+class ControllerParams(eqx.Module):
+    """Gains of the path and speed controllers (numeric leaves; vmappable)."""
+
+    lookahead_min: float = 4.0  # look-ahead distance at standstill [m]
+    lookahead_time: float = 0.6  # look-ahead grows by speed * this [s]
+    speed_gain: float = 1.0  # k_p of the speed loop [1/s]: accel = k_p (v_target - v)
+    jerk_limit: float = 20.0  # rate limit of the commanded acceleration [m/s^3]
+
+    def __check_init__(self):
+        check_range("ControllerParams", "lookahead_min", self.lookahead_min, MIN_LOOKAHEAD)
+        check_range("ControllerParams", "lookahead_time", self.lookahead_time, 0.0)
+        check_range("ControllerParams", "speed_gain", self.speed_gain, 0.0, low_open=True)
+        check_range("ControllerParams", "jerk_limit", self.jerk_limit, 0.0, low_open=True)
+
+
+def lookahead_distance(ego: EgoState, ctrl: ControllerParams):
+    """Speed-dependent pure-pursuit look-ahead [m]."""
+    return ctrl.lookahead_min + ctrl.lookahead_time * ego.speed
+
+
+def steer_to_point(ego: EgoState, target_x, target_y, ego_params: EgoParams,
+                   ctrl: ControllerParams):
+    """Pure-pursuit steering input in [-1, 1] towards the point (target_x, target_y) [m]."""
+    del ctrl
+    rx = ego.x - ego_params.rear_to_cg * jnp.cos(ego.heading)
+    ry = ego.y - ego_params.rear_to_cg * jnp.sin(ego.heading)
+    dx, dy = target_x - rx, target_y - ry
+    ld = jnp.maximum(jnp.hypot(dx, dy), MIN_LOOKAHEAD)
+    alpha = wrap_angle(jnp.arctan2(dy, dx) - ego.heading)
+    # A target behind the car: steer fully towards its side.
+    alpha = jnp.clip(alpha, -0.5 * jnp.pi, 0.5 * jnp.pi)
+    delta = jnp.arctan(2.0 * ego_params.wheelbase * jnp.sin(alpha) / ld)
+    return jnp.clip(delta / ego_params.max_steer, -1.0, 1.0)
+
+
+def accel_to_throttle(accel, ego_params: EgoParams):
+    """Throttle/brake input in [-1, 1] that commands acceleration `accel` [m/s^2]."""
+    u = jnp.where(accel >= 0.0, accel / ego_params.max_accel, accel / ego_params.max_brake)
+    return jnp.clip(u, -1.0, 1.0)
+
+
+def speed_control(ego: EgoState, target_speed, ego_params: EgoParams, ctrl: ControllerParams,
+                  dt):
+    """Throttle/brake input in [-1, 1] driving the speed towards `target_speed` [m/s]."""
+    acc = ctrl.speed_gain * (jnp.maximum(target_speed, 0.0) - ego.speed)
+    # Asked to stop: brake at least STOP_DECEL instead of decaying exponentially to rest.
+    stop = target_speed <= STOP_SPEED
+    acc = jnp.where(stop, jnp.minimum(acc, -STOP_DECEL), acc)
+    step = ctrl.jerk_limit * dt
+    acc = jnp.clip(acc, ego.accel - step, ego.accel + step)
+    # Hold the brake at standstill when asked to stop (no creeping from the rate limit).
+    acc = jnp.where(stop, jnp.minimum(acc, 0.0), acc)
+    return accel_to_throttle(acc, ego_params)
+
+
+def track_waypoint(ego: EgoState, waypoint, ego_params: EgoParams, ctrl: ControllerParams, dt):
+    """Action (2,) = (throttle/brake, steering) towards waypoint (3,) = (x [m], y [m], v [m/s])."""
+    waypoint = jnp.asarray(waypoint, jnp.float32)
+    throttle = speed_control(ego, waypoint[2], ego_params, ctrl, dt)
+    steer = steer_to_point(ego, waypoint[0], waypoint[1], ego_params, ctrl)
+    return jnp.stack([throttle, steer]).astype(jnp.float32)

@@ -1,0 +1,88 @@
+"""The three-layer agent's trajectory layer: a discrete grid of waypoints per option.
+
+A candidate waypoint is the option's reference-path point `lookahead` metres ahead, shifted
+sideways by a lateral offset (positive = left of the path), with a target speed that is the
+option's own speed profile times a factor (or an absolute speed, see `WaypointGrid`). The PID
+layer (`agents.pid.track_waypoint`) turns a waypoint into throttle/brake and steering.
+Candidates are ordered offset-major: index k = i_offset * len(speed_levels) + i_speed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+
+from hybridhrl.agents import options
+from hybridhrl.agents.pid import ControllerParams, track_waypoint
+
+SPEED_SCALE = 1.0  # [m/s] per metre when comparing waypoints (speed vs position distance)
+
+
+@dataclasses.dataclass(frozen=True)
+class WaypointGrid:
+    """Static shape of the waypoint set (changing it changes the network's output size).
+
+    Attributes:
+      lateral_offsets: offsets from the reference path [m], positive to the left.
+      speed_levels: speed factors of the option's profile (relative_speed=True), or absolute
+        target speeds [m/s] (relative_speed=False).
+      lookahead: distance of the waypoints along the reference path [m].
+      relative_speed: how `speed_levels` is read.
+    """
+
+    lateral_offsets: tuple = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    speed_levels: tuple = (0.0, 0.5, 1.0, 1.25)
+    lookahead: float = 8.0
+    relative_speed: bool = True
+
+    def __post_init__(self):
+        if not self.lateral_offsets or not self.speed_levels:
+            raise ValueError("WaypointGrid.lateral_offsets and speed_levels must be non-empty")
+        if min(self.speed_levels) < 0.0:
+            raise ValueError(f"WaypointGrid.speed_levels = {self.speed_levels!r} must be >= 0")
+        if not self.lookahead > 0.0:
+            raise ValueError(f"WaypointGrid.lookahead = {self.lookahead!r} must be > 0")
+        object.__setattr__(self, "lateral_offsets", tuple(float(v) for v in self.lateral_offsets))
+        object.__setattr__(self, "speed_levels", tuple(float(v) for v in self.speed_levels))
+
+
+def num_waypoints(grid: WaypointGrid) -> int:
+    """Number K of candidate waypoints."""
+    return len(grid.lateral_offsets) * len(grid.speed_levels)
+
+
+def waypoint_targets(scenario_name: str, option, env_state, env_params, grid: WaypointGrid):
+    """Candidate waypoints (K, 3) = (x [m], y [m], target speed [m/s]) of `option`."""
+    x, y, h = options.reference_path_point(scenario_name, option, env_state, env_params,
+                                           grid.lookahead)
+    v_ref = options.option_target_speed(scenario_name, option, env_state, env_params)
+    off = jnp.asarray(grid.lateral_offsets, jnp.float32)
+    lev = jnp.asarray(grid.speed_levels, jnp.float32)
+    px = x - jnp.sin(h) * off  # left normal of heading h is (-sin h, cos h)
+    py = y + jnp.cos(h) * off
+    speeds = lev * v_ref if grid.relative_speed else lev
+    n_off, n_spd = off.shape[0], lev.shape[0]
+    return jnp.stack([
+        jnp.repeat(px, n_spd),
+        jnp.repeat(py, n_spd),
+        jnp.tile(speeds, n_off),
+    ], axis=-1).astype(jnp.float32)
+
+
+def waypoint_action(env_state, env_params, waypoint, ctrl: ControllerParams | None = None):
+    """Action (2,) that tracks `waypoint` (3,) with the PID layer."""
+    ctrl = ControllerParams() if ctrl is None else ctrl
+    return track_waypoint(env_state.ego, waypoint, env_params.ego, ctrl, env_params.dt)
+
+
+def nearest_waypoint(candidates, waypoint):
+    """Index (int32) of the candidate nearest to `waypoint` (position [m] and speed [m/s])."""
+    d = candidates - jnp.asarray(waypoint, jnp.float32)[None, :]
+    dist = d[:, 0] ** 2 + d[:, 1] ** 2 + (SPEED_SCALE * d[:, 2]) ** 2
+    return jnp.argmin(dist).astype(jnp.int32)
+
+
+def rule_waypoint(scenario_name: str, option, env_state, env_params, grid: WaypointGrid):
+    """The option's own waypoint (offset 0, its profile speed) at the grid's look-ahead (3,)."""
+    return options.option_waypoint(scenario_name, option, env_state, env_params, grid.lookahead)
