@@ -1,0 +1,146 @@
+"""The Gymnasium adapter: API conformance, seeding, vector/single equivalence, bad actions."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import hybridhrl  # noqa: F401  (registers the ids)
+from hybridhrl.env.gym import ACTION_LEVELS, ENV_IDS, HybridHRLEnv
+
+IDS = list(ENV_IDS)
+
+
+class _EnvCache(dict):
+    """Builds each (id, level) env on first use and keeps it: compiling is the slow part."""
+
+    def __missing__(self, key):
+        env_id, level = key
+        self[key] = gym.make(env_id, action_level=level, render_mode="rgb_array")
+        return self[key]
+
+
+@pytest.fixture(scope="module")
+def envs():
+    return _EnvCache()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("level", ACTION_LEVELS)
+def test_check_env_passes(envs, env_id, level):
+    check_env(envs[(env_id, level)].unwrapped, skip_render_check=False)
+
+
+@pytest.mark.parametrize("level", ACTION_LEVELS)
+def test_spaces_match_level(envs, level):
+    env = envs[(IDS[0], level)]
+    if level == "continuous":
+        assert isinstance(env.action_space, gym.spaces.Box) and env.action_space.shape == (2,)
+    elif level == "behavior":
+        assert env.action_space == gym.spaces.Discrete(2)
+    else:
+        assert isinstance(env.action_space, gym.spaces.Discrete) and env.action_space.n > 2
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_seeded_reset_reproduces(envs, env_id):
+    env = envs[(env_id, "discrete")]
+    runs = []
+    for _ in range(2):
+        obs, _ = env.reset(seed=123)
+        traj = [obs]
+        for t in range(30):
+            obs, r, term, trunc, _ = env.step(t % env.action_space.n)
+            traj.append(obs)
+            if term or trunc:
+                break
+        runs.append(np.stack(traj))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    other, _ = env.reset(seed=124)
+    assert not np.array_equal(other, runs[0][0])
+
+
+def test_info_has_events_and_layer_rewards(envs):
+    env = envs[(IDS[0], "behavior")]
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(1)
+    for key in ("collision", "off_road", "timeout", "success"):
+        assert isinstance(info[key], bool)
+    for key in ("reward_behavior", "reward_throttle", "reward_steering", "min_ttc", "jerk_long"):
+        assert np.isfinite(info[key])
+    assert info["option"] == 1
+    assert isinstance(reward, float)
+
+
+@pytest.mark.parametrize("level", ACTION_LEVELS)
+def test_bad_actions_raise_value_error(envs, level):
+    env = envs[(IDS[1], level)]
+    env.reset(seed=0)
+    if level == "continuous":
+        bad = [np.array([1.5, 0.0]), np.array([np.nan, 0.0]), np.zeros(3), np.zeros((2, 2))]
+    else:
+        n = env.action_space.n
+        bad = [n, -1, 0.5, np.array([0, 1]), np.nan]
+    for action in bad:
+        with pytest.raises(ValueError):
+            env.step(action)
+    env.step(env.action_space.sample())  # still usable afterwards
+
+
+def test_unknown_level_and_render_mode_rejected():
+    with pytest.raises(ValueError, match="action_level"):
+        gym.make(IDS[0], action_level="joystick")
+    with pytest.raises(ValueError, match="render_mode"):
+        HybridHRLEnv("left_turn", render_mode="human")
+
+
+def test_render_rgb_array(envs):
+    env = envs[(IDS[0], "continuous")]
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+
+
+@pytest.mark.parametrize("level", ["continuous", "behavior"])
+def test_vector_env_matches_single_envs(level):
+    """B single envs, reset by hand when done, equal the vector env step for step."""
+    num, steps, seed = 3, 120, 7
+    venv = gym.make_vec(IDS[0], num_envs=num, vectorization_mode="vector_entry_point",
+                        action_level=level)
+    singles = [gym.make(IDS[0], action_level=level) for _ in range(num)]
+    vobs, _ = venv.reset(seed=seed)
+    sobs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
+    np.testing.assert_allclose(vobs, sobs, rtol=1e-5, atol=1e-5)
+    rng = np.random.default_rng(0)
+    episodes_ended = 0
+    for _ in range(steps):
+        if level == "continuous":
+            # Full throttle, hard right: episodes end off-road within a few seconds.
+            acts = rng.uniform([0.5, -1.0], [1.0, -0.6], size=(num, 2)).astype(np.float32)
+        else:
+            acts = rng.integers(0, 2, size=num)
+        vobs, vrew, vterm, vtrunc, vinfo = venv.step(acts)
+        for i, env in enumerate(singles):
+            obs, rew, term, trunc, info = env.step(acts[i])
+            assert vterm[i] == term and vtrunc[i] == trunc
+            np.testing.assert_allclose(vrew[i], rew, rtol=1e-5, atol=1e-4)
+            if term or trunc:
+                episodes_ended += 1
+                np.testing.assert_allclose(vinfo["final_obs"][i], obs, rtol=1e-5, atol=1e-5)
+                obs, _ = env.reset()
+            np.testing.assert_allclose(vobs[i], obs, rtol=1e-5, atol=1e-5)
+    if level == "continuous":
+        assert episodes_ended > 0, "random driving should end some episodes (auto-reset path)"
+
+
+def test_vector_env_bad_actions():
+    venv = gym.make_vec(IDS[0], num_envs=2, vectorization_mode="vector_entry_point",
+                        action_level="discrete")
+    venv.reset(seed=0)
+    for bad in (np.array([0, 999]), np.array([0]), np.array([0.5, 1.0])):
+        with pytest.raises(ValueError):
+            venv.step(bad)
