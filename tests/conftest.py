@@ -1,0 +1,26 @@
+"""Shared test settings: a fixed, fast hypothesis profile and small shared fixtures."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+# jit compilation makes the first example slow; determinism keeps CI reproducible.
+settings.register_profile(
+    "hybridhrl",
+    deadline=None,
+    max_examples=int(os.environ.get("HYPOTHESIS_MAX_EXAMPLES", "60")),
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.load_profile("hybridhrl")
+
+
+@pytest.fixture(scope="session")
+def layout():
+    """The default intersection (lane width 3.5 m, arm length 80 m)."""
+    from hybridhrl.sim.layout import make_layout
+
+    return make_layout(3.5, 80.0, 1.0)

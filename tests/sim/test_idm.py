@@ -1,0 +1,63 @@
+"""IDM against its closed forms: equilibrium gap, free-road acceleration, stopping."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hybridhrl.sim import idm
+from hybridhrl.sim.idm import IDMParams
+
+P = IDMParams()
+
+
+@pytest.mark.parametrize("v0", [8.0, 14.0])
+def test_platoon_at_equilibrium_gap_does_not_accelerate(v0):
+    v = jnp.linspace(0.0, 0.95 * v0, 20)
+    gap = idm.equilibrium_gap(v, v0, P)
+    acc = idm.idm_acceleration(v, v0, gap, jnp.zeros_like(v), P)
+    np.testing.assert_allclose(acc, 0.0, atol=1e-4)
+    # Closer than equilibrium brakes, farther accelerates.
+    assert np.all(idm.idm_acceleration(v, v0, 0.9 * gap, 0.0, P) < 0.0)
+    assert np.all(idm.idm_acceleration(v, v0, 1.1 * gap, 0.0, P) > 0.0)
+
+
+def test_equilibrium_gap_at_standstill_is_min_gap():
+    np.testing.assert_allclose(idm.equilibrium_gap(0.0, 10.0, P), P.min_gap, rtol=1e-6)
+
+
+def test_free_road_acceleration_closed_form():
+    v0 = 12.0
+    v = jnp.linspace(0.0, 16.0, 33)
+    acc = idm.idm_acceleration(v, v0, idm.FREE_GAP, 0.0, P)
+    expected = P.max_accel * (1.0 - (v / v0) ** P.delta)
+    # The interaction term (s*/FREE_GAP)^2 is below 1e-5 here.
+    np.testing.assert_allclose(acc, np.maximum(expected, -P.max_decel), atol=1e-4)
+    np.testing.assert_allclose(acc[0], P.max_accel, rtol=1e-5)
+
+
+def test_desired_gap_never_below_min_gap():
+    v = jnp.linspace(0.0, 15.0, 16)
+    assert np.all(idm.desired_gap(v, -20.0, P) >= P.min_gap)
+
+
+def test_acceleration_bounded_by_max_decel_even_at_zero_gap():
+    acc = idm.idm_acceleration(jnp.array([10.0]), 12.0, jnp.array([0.0]), 10.0, P)
+    assert np.all(np.isfinite(acc)) and np.all(acc >= -P.max_decel)
+
+
+def test_integrate_longitudinal_stops_exactly_and_never_reverses():
+    s, v, a = idm.integrate_longitudinal(jnp.array(5.0), jnp.array(1.0), jnp.array(-8.0), 0.5)
+    assert float(v) == 0.0
+    np.testing.assert_allclose(s, 5.0 + 0.5 * 1.0 * 0.5)  # stops after v * dt / 2
+    np.testing.assert_allclose(a, -2.0)
+    s2, v2, a2 = idm.integrate_longitudinal(jnp.array(0.0), jnp.array(10.0), jnp.array(1.0), 0.1)
+    np.testing.assert_allclose([s2, v2, a2], [1.005, 10.1, 1.0], rtol=1e-6)
+
+
+def test_params_reject_bad_values():
+    with pytest.raises(ValueError, match="IDMParams.max_accel"):
+        IDMParams(max_accel=0.0)
+    with pytest.raises(ValueError, match="IDMParams.time_headway"):
+        IDMParams(time_headway=-1.0)

@@ -1,0 +1,167 @@
+"""Background traffic: leaders, platoons, the ego as leader, red lights, leaving, re-entry."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hybridhrl.sim import idm
+from hybridhrl.sim.bicycle import make_ego
+from hybridhrl.sim.layout import (
+    EAST,
+    LEFT_TURN,
+    NORTH,
+    SOUTH,
+    STRAIGHT_INNER,
+    STRAIGHT_OUTER,
+    pose_on_route,
+    route_id,
+)
+from hybridhrl.sim.signal import GREEN, RED
+from hybridhrl.sim.traffic import TrafficParams, leader_gaps, reenter, step_traffic
+from hybridhrl.sim.vehicles import Vehicles
+
+P = TrafficParams()
+GREEN_ALL = jnp.array([GREEN] * 4)
+FAR_EGO = make_ego(500.0, 500.0, 0.0, 0.0)
+DT = 0.1
+
+
+def cars(route, s, speed, v0=12.0, valid=True, held=False, recycle=False):
+    s = jnp.asarray(s, jnp.float32)
+    n = s.shape[0]
+    full = lambda v, dt=jnp.float32: jnp.broadcast_to(jnp.asarray(v, dt), (n,))  # noqa: E731
+    return Vehicles(
+        route=full(route, jnp.int32), s=s, speed=full(speed), accel=full(0.0),
+        desired_speed=full(v0), length=full(4.5), width=full(1.8), valid=full(valid, bool),
+        held=full(held, bool), recycle=full(recycle, bool), entry_gap=full(20.0),
+    )
+
+
+def run(layout, veh, steps, ego=FAR_EGO, signals=GREEN_ALL, p=P):
+    def body(v, _):
+        v = step_traffic(layout, v, ego, 4.5, 1.8, signals, p, DT)
+        return v, v
+
+    return jax.lax.scan(body, veh, None, length=steps)
+
+
+def test_leader_on_the_same_route_and_bumper_gap(layout):
+    veh = cars(route_id(SOUTH, STRAIGHT_INNER), [10.0, 30.0, 60.0], [5.0, 6.0, 7.0])
+    gap, lead_speed = leader_gaps(layout, veh)
+    np.testing.assert_allclose(gap, [15.5, 25.5, idm.FREE_GAP])
+    np.testing.assert_allclose(lead_speed, [6.0, 7.0, 7.0])
+
+
+def test_cars_in_other_lanes_are_not_leaders(layout):
+    veh = Vehicles(**{**cars(0, [10.0, 20.0], 5.0).__dict__,
+                      "route": jnp.array([route_id(SOUTH, STRAIGHT_INNER),
+                                          route_id(SOUTH, STRAIGHT_OUTER)], jnp.int32)})
+    gap, _ = leader_gaps(layout, veh)
+    np.testing.assert_allclose(gap, idm.FREE_GAP)
+
+
+def test_same_entry_lane_and_merging_exit_lane_lead(layout):
+    # A straight car and a left-turner share the south inner entry lane.
+    routes = jnp.array([route_id(SOUTH, STRAIGHT_INNER), route_id(SOUTH, LEFT_TURN)], jnp.int32)
+    veh = Vehicles(**{**cars(0, [10.0, 30.0], 5.0).__dict__, "route": routes})
+    gap, _ = leader_gaps(layout, veh)
+    np.testing.assert_allclose(gap[0], 15.5)
+    # The north straight-inner car and the east left-turner both exit south, inner lane.
+    r = layout.routes
+    east_left = route_id(EAST, LEFT_TURN)
+    north_straight = route_id(NORTH, STRAIGHT_INNER)
+    assert int(r.exit_lane[east_left]) == int(r.exit_lane[north_straight])
+    exit_start_a = float(r.len_entry[north_straight] + r.len_mid[north_straight])
+    exit_start_b = float(r.len_entry[east_left] + r.len_mid[east_left])
+    routes = jnp.array([north_straight, east_left], jnp.int32)
+    s = jnp.array([exit_start_a + 5.0, exit_start_b + 20.0])
+    veh = Vehicles(**{**cars(0, s, 5.0).__dict__, "route": routes})
+    gap, _ = leader_gaps(layout, veh)
+    np.testing.assert_allclose(gap[0], 15.0 - 4.5, atol=1e-3)
+    assert float(gap[1]) == idm.FREE_GAP
+
+
+def test_platoon_at_equilibrium_keeps_its_speed(layout):
+    v, v0 = 8.0, 12.0
+    spacing = float(idm.equilibrium_gap(v, v0, P.idm)) + 4.5
+    # The followers sit at the equilibrium gap behind each other; the leader drives free.
+    veh = cars(route_id(SOUTH, STRAIGHT_INNER), [50.0 - i * spacing for i in range(4)], v, v0)
+    nxt = step_traffic(layout, veh, FAR_EGO, 4.5, 1.8, GREEN_ALL, P, DT)
+    np.testing.assert_allclose(nxt.accel[1:], 0.0, atol=1e-3)
+    assert float(nxt.accel[0]) > 0.0  # the free leader accelerates toward v0
+
+
+def test_follower_never_runs_into_a_stopped_leader(layout):
+    veh = cars(route_id(SOUTH, STRAIGHT_INNER), [40.0, 0.0], [0.0, 12.0], v0=12.0)
+    veh = Vehicles(**{**veh.__dict__, "held": jnp.array([True, False])})
+    final, traj = run(layout, veh, 300)
+    gap = traj.s[:, 0] - traj.s[:, 1] - 4.5
+    assert np.all(gap > 0.0)
+    assert float(final.speed[1]) < 0.05 and float(final.s[0]) == 40.0
+    np.testing.assert_allclose(gap[-1], P.idm.min_gap, atol=0.5)
+
+
+def test_red_light_stops_before_the_stop_line(layout):
+    signals = jnp.array([RED, GREEN, RED, GREEN])
+    veh = cars(route_id(SOUTH, STRAIGHT_INNER), [20.0], [12.0])
+    final, traj = run(layout, veh, 300, signals=signals)
+    s_line = float(layout.arm_length - layout.stop_line)
+    front = np.asarray(traj.s[:, 0]) + 2.25
+    assert np.all(front <= s_line + 1e-3)
+    assert float(final.speed[0]) < 0.05 and front[-1] > s_line - 3.0
+
+
+def test_ego_in_the_route_is_a_leader(layout):
+    # Ego standing in the south inner lane at y = -20 (s = 60); the car behind must stop.
+    ego = make_ego(1.75, -20.0, np.pi / 2, 0.0)
+    veh = cars(route_id(SOUTH, STRAIGHT_INNER), [10.0], [12.0])
+    final, traj = run(layout, veh, 200, ego=ego)
+    gap = 60.0 - np.asarray(traj.s[:, 0]) - 4.5
+    assert np.all(gap > 0.0) and float(final.speed[0]) < 0.05
+    # An ego in the neighbouring lane does not stop it.
+    ego_side = make_ego(5.25, -20.0, np.pi / 2, 0.0)
+    final, _ = run(layout, veh, 200, ego=ego_side)
+    assert float(final.s[0]) > 100.0
+
+
+def test_cars_leave_after_their_exit_and_reenter(layout):
+    rid = route_id(SOUTH, STRAIGHT_INNER)
+    r = layout.routes
+    end = float(r.len_entry[rid] + r.len_mid[rid]) + P.leave_after
+    veh = cars(rid, [end - 1.0, 0.0 - 100.0], [10.0, 10.0], recycle=True)
+    veh = Vehicles(**{**veh.__dict__, "valid": jnp.array([True, False])})
+    nxt = step_traffic(layout, veh, FAR_EGO, 4.5, 1.8, GREEN_ALL, P, DT)
+    nxt = step_traffic(layout, nxt, FAR_EGO, 4.5, 1.8, GREEN_ALL, P, DT)
+    assert not bool(nxt.valid[0])
+    back = reenter(jax.random.PRNGKey(0), layout, nxt, P)
+    # Both slots wait in the same lane: the lower index enters first, at the route start.
+    np.testing.assert_array_equal(back.valid, [True, False])
+    np.testing.assert_allclose(back.s[0], 0.0)
+    # Two waiting slots in one lane: only the first enters in a step.
+    veh2 = cars(rid, [0.0, 0.0], [0.0, 0.0], valid=False, recycle=True)
+    once = reenter(jax.random.PRNGKey(1), layout, veh2, P)
+    np.testing.assert_array_equal(once.valid, [True, False])
+    assert P.entry_speed_min <= float(once.desired_speed[0]) <= P.entry_speed_max
+    assert float(once.entry_gap[0]) >= P.entry_gap_min
+
+
+def test_reentry_waits_for_the_entry_gap(layout):
+    rid = route_id(SOUTH, STRAIGHT_INNER)
+    veh = cars(rid, [8.0, 0.0], [5.0, 0.0], valid=True, recycle=True)
+    veh = Vehicles(**{**veh.__dict__, "valid": jnp.array([True, False]),
+                      "entry_gap": jnp.array([20.0, 20.0])})
+    out = reenter(jax.random.PRNGKey(0), layout, veh, P)
+    assert not bool(out.valid[1])  # rear of the car ahead at 5.75 m < 20 m + half length
+    veh = Vehicles(**{**veh.__dict__, "s": jnp.array([30.0, 0.0])})
+    out = reenter(jax.random.PRNGKey(0), layout, veh, P)
+    assert bool(out.valid[1]) and float(out.speed[1]) <= 5.0
+
+
+def test_vehicles_stay_on_their_route_poses(layout):
+    rid = route_id(NORTH, LEFT_TURN)
+    veh = cars(rid, [0.0, 20.0], [10.0, 10.0])
+    final, traj = run(layout, veh, 100)
+    x, y, h = pose_on_route(layout.routes, traj.route, traj.s)
+    assert np.all(np.isfinite(np.asarray(x))) and np.all(np.diff(np.asarray(traj.s), axis=0) >= 0)
