@@ -1,19 +1,32 @@
-"""Functional environment over the simulator: reset/step, observation, events, reward."""
+"""Functional environment over the simulator: reset/step, observation, events, reward.
 
-from hybridhrl.env.env import ACTION_SIZE, IntersectionEnv, layout_of, make_env
-from hybridhrl.env.params import EnvConfig, EnvParams, default_params, replace_params
-from hybridhrl.env.state import EnvState
-from hybridhrl.env.wrappers import AutoReset
+Names are imported lazily (PEP 562) so that importing a light submodule such as
+`hybridhrl.env.gym_registration` does not import JAX.
+"""
 
-__all__ = [
-    "ACTION_SIZE",
-    "AutoReset",
-    "EnvConfig",
-    "EnvParams",
-    "EnvState",
-    "IntersectionEnv",
-    "default_params",
-    "layout_of",
-    "make_env",
-    "replace_params",
-]
+import importlib as _importlib
+
+_EXPORTS = {
+    "ACTION_SIZE": "hybridhrl.env.env",
+    "IntersectionEnv": "hybridhrl.env.env",
+    "layout_of": "hybridhrl.env.env",
+    "make_env": "hybridhrl.env.env",
+    "EnvConfig": "hybridhrl.env.params",
+    "EnvParams": "hybridhrl.env.params",
+    "default_params": "hybridhrl.env.params",
+    "replace_params": "hybridhrl.env.params",
+    "EnvState": "hybridhrl.env.state",
+    "AutoReset": "hybridhrl.env.wrappers",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(_importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'hybridhrl.env' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_EXPORTS])
