@@ -136,9 +136,10 @@ def test_cars_leave_after_their_exit_and_reenter(layout):
     nxt = step_traffic(layout, nxt, FAR_EGO, 4.5, 1.8, GREEN_ALL, P, DT)
     assert not bool(nxt.valid[0])
     back = reenter(jax.random.PRNGKey(0), layout, nxt, P)
-    # Both slots wait in the same lane: the lower index enters first, at the route start.
+    # Both slots wait in the same lane: the lower index enters first, its rear bumper at the
+    # arm end (the whole car on the map).
     np.testing.assert_array_equal(back.valid, [True, False])
-    np.testing.assert_allclose(back.s[0], 0.0)
+    np.testing.assert_allclose(back.s[0], 0.5 * 4.5)
     # Two waiting slots in one lane: only the first enters in a step.
     veh2 = cars(rid, [0.0, 0.0], [0.0, 0.0], valid=False, recycle=True)
     once = reenter(jax.random.PRNGKey(1), layout, veh2, P)
@@ -153,7 +154,7 @@ def test_reentry_waits_for_the_entry_gap(layout):
     veh = Vehicles(**{**veh.__dict__, "valid": jnp.array([True, False]),
                       "entry_gap": jnp.array([20.0, 20.0])})
     out = reenter(jax.random.PRNGKey(0), layout, veh, P)
-    assert not bool(out.valid[1])  # rear of the car ahead at 5.75 m < 20 m + half length
+    assert not bool(out.valid[1])  # rear of the car ahead at 5.75 m < 20 m + car length
     veh = Vehicles(**{**veh.__dict__, "s": jnp.array([30.0, 0.0])})
     out = reenter(jax.random.PRNGKey(0), layout, veh, P)
     assert bool(out.valid[1]) and float(out.speed[1]) <= 5.0

@@ -71,7 +71,6 @@ class GoStraight:
     def init_scene(self, key, layout: Layout, scene: SceneParams, ego_p: EgoParams, traffic,
                    num_vehicles: int):
         k_lane, k_block, k_d, k_v, k_c0, k_c1, k_speed, k_front = jax.random.split(key, 8)
-        w = layout.lane_width
         start_lane = jax.random.randint(k_lane, (), 0, 2).astype(jnp.int32)
         u = jax.random.uniform(k_block, ())
         blocked = jnp.where(
@@ -111,7 +110,8 @@ class GoStraight:
         in_ego_lane = lane == start_lane
         near_ego = in_ego_lane & (s > s_ego - scene.ego_clear_behind) & (
             s < s_ego + scene.ego_clear_ahead)
-        flow_valid = (s >= 0.0) & ~behind_blocker & ~near_ego
+        on_map = s >= 0.5 * scene.vehicle_length  # the whole car inside the arm
+        flow_valid = on_map & ~behind_blocker & ~near_ego
         v0 = jax.random.uniform(k_speed, (m,), minval=scene.speed_min, maxval=scene.speed_max)
 
         has_blocker = blocked != NO_LANE
@@ -136,7 +136,8 @@ class GoStraight:
         """(idx, present), shape (3,): ego-lane leader, adjacent leader, adjacent follower."""
         own = ego_lane(layout, ego)
         lead, lead_ok, _, _ = lane_neighbours(layout, ego, veh, own)
-        adj_lead, adj_lead_ok, adj_follow, adj_follow_ok = lane_neighbours(layout, ego, veh, 1 - own)
+        adj_lead, adj_lead_ok, adj_follow, adj_follow_ok = lane_neighbours(
+            layout, ego, veh, 1 - own)
         idx = jnp.stack([lead, adj_lead, adj_follow]).astype(jnp.int32)
         return idx, jnp.stack([lead_ok, adj_lead_ok, adj_follow_ok])
 

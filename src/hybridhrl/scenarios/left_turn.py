@@ -15,8 +15,15 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from hybridhrl.scenarios.base import NO_LANE, NUM_TARGETS, SceneParams, Task, nearest_by
-from hybridhrl.scenarios.base import register, spaced_chain
+from hybridhrl.scenarios.base import (
+    NO_LANE,
+    NUM_TARGETS,
+    SceneParams,
+    Task,
+    nearest_by,
+    register,
+    spaced_chain,
+)
 from hybridhrl.sim.bicycle import EgoParams, EgoState, make_ego
 from hybridhrl.sim.layout import (
     LEFT_TURN,
@@ -110,7 +117,7 @@ class LeftTurn:
             desired_speed=v0,
             length=jnp.full(n, 1.0) * scene.vehicle_length,
             width=jnp.full(n, 1.0) * scene.vehicle_width,
-            valid=s >= 0.0,
+            valid=s >= 0.5 * scene.vehicle_length,  # the whole car inside the arm
             held=jnp.zeros(n, bool),
             recycle=jnp.ones(n, bool),
             entry_gap=gap,

@@ -102,7 +102,8 @@ def make_layout(lane_width, arm_length, stop_line_gap=1.0) -> Layout:
     entry_lane = 2 * arms + jnp.tile(lane_idx, NUM_ARMS)
     # Straight exits on the opposite arm, left on the arm to the left (west of south = arm+3),
     # right on the arm to the right (east of south = arm+1).
-    exit_arm = jnp.where(kinds <= 1, (arms + 2) % 4, jnp.where(kinds == 2, (arms + 3) % 4, (arms + 1) % 4))
+    exit_arm = jnp.where(kinds <= 1, (arms + 2) % 4,
+                         jnp.where(kinds == 2, (arms + 3) % 4, (arms + 1) % 4))
     exit_lane = 2 * exit_arm + jnp.tile(lane_idx, NUM_ARMS)
     routes = Routes(
         x0=x0,

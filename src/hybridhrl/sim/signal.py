@@ -1,4 +1,5 @@
-"""Traffic-signal phases: a fixed cycle NS green, NS yellow, all red, EW green, EW yellow, all red."""
+"""Traffic-signal phases: a fixed cycle NS green, NS yellow, all red, EW green, EW yellow,
+all red."""
 
 from __future__ import annotations
 

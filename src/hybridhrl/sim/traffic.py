@@ -71,7 +71,8 @@ def leader_gaps(layout: Layout, veh: Vehicles):
     same_entry = (r.entry_lane[:, None] == r.entry_lane[None, :]) & (
         veh.s[None, :] <= (r.len_entry + veh.length)[None, :]
     )
-    same_exit = (r.exit_lane[:, None] == r.exit_lane[None, :]) & (e[None, :] >= -veh.length[None, :])
+    same_exit = (r.exit_lane[:, None] == r.exit_lane[None, :]) & (
+        e[None, :] >= -veh.length[None, :])
     diff = jnp.where(same_route | same_entry, ds, de)
     candidate = (same_route | same_entry | same_exit) & (diff > 0.0)
     n = veh.s.shape[-1]
@@ -121,7 +122,8 @@ def turn_speed_limit(layout: Layout, veh: Vehicles, p: TrafficParams):
     r = jax_tree_take(layout.routes, veh.route)
     near = (veh.s > r.len_entry - p.turn_slowdown_distance) & (veh.s < r.len_entry + r.len_mid)
     v_turn = jnp.sqrt(p.turn_lateral_accel * r.radius)
-    return jnp.where((r.turn != 0) & near, jnp.minimum(veh.desired_speed, v_turn), veh.desired_speed)
+    capped = jnp.minimum(veh.desired_speed, v_turn)
+    return jnp.where((r.turn != 0) & near, capped, veh.desired_speed)
 
 
 def step_traffic(
@@ -166,10 +168,10 @@ def step_traffic(
 def reenter(key, layout: Layout, veh: Vehicles, p: TrafficParams) -> Vehicles:
     """Let recycled empty slots re-enter at their route start when the lane entrance is clear.
 
-    A waiting slot enters (at s = 0, at most one per lane per step, the lowest index first)
-    when the last car in its entry lane is at least `entry_gap` ahead. It enters at the
-    smaller of its new desired speed and that car's speed, and draws a new entry gap and
-    desired speed for its next trip.
+    A waiting slot enters (with its rear bumper at the arm end, s = length / 2, at most one per
+    lane per step, the lowest index first) when the last car in its entry lane is at least
+    `entry_gap` ahead of its front bumper. It enters at the smaller of its new desired speed
+    and that car's speed, and draws a new entry gap and desired speed for its next trip.
     """
     r = jax_tree_take(layout.routes, veh.route)
     n = veh.s.shape[-1]
@@ -181,7 +183,8 @@ def reenter(key, layout: Layout, veh: Vehicles, p: TrafficParams) -> Vehicles:
     waiting = veh.recycle & ~veh.valid
     lower = jnp.tril(jnp.ones((n, n), bool), k=-1)
     blocked_by_lower = jnp.any(same_lane & lower & waiting[None, :], axis=1)
-    enters = waiting & ~blocked_by_lower & (clearance - 0.5 * veh.length >= veh.entry_gap)
+    s_enter = 0.5 * veh.length
+    enters = waiting & ~blocked_by_lower & (clearance - veh.length >= veh.entry_gap)
     key_speed, key_gap = jax.random.split(key)
     new_v0 = jax.random.uniform(key_speed, (n,), minval=p.entry_speed_min, maxval=p.entry_speed_max)
     new_gap = p.entry_gap_min + jax.random.exponential(key_gap, (n,)) * (
@@ -192,7 +195,7 @@ def reenter(key, layout: Layout, veh: Vehicles, p: TrafficParams) -> Vehicles:
         lambda v: (v.s, v.speed, v.accel, v.desired_speed, v.valid, v.entry_gap),
         veh,
         (
-            jnp.where(enters, 0.0, veh.s),
+            jnp.where(enters, s_enter, veh.s),
             jnp.where(enters, jnp.minimum(new_v0, ahead_speed), veh.speed),
             jnp.where(enters, 0.0, veh.accel),
             jnp.where(enters, new_v0, veh.desired_speed),

@@ -1,0 +1,180 @@
+"""Initial scenes: collision-free and on the road for 10,000 keys; scenario-specific facts."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hybridhrl import IntersectionEnv
+from hybridhrl.env.env import layout_of
+from hybridhrl.scenarios import SCENARIO_NAMES, get_scenario
+from hybridhrl.scenarios.base import NO_LANE
+from hybridhrl.scenarios.go_straight import ego_lane, lane_centre_x
+from hybridhrl.scenarios.left_turn import conflict_distance
+from hybridhrl.sim.collision import box_off_road, boxes_overlap
+from hybridhrl.sim.layout import (
+    LEFT_TURN,
+    NORTH,
+    ROUTES_PER_ARM,
+    SOUTH,
+    STRAIGHT_OUTER,
+    route_id,
+)
+from hybridhrl.sim.vehicles import vehicle_poses
+
+NUM_KEYS = 10_000
+
+
+def scene_checks(env, params, keys):
+    """Per-key flags: ego hits a car, cars overlap each other, anything off road or NaN."""
+    layout = layout_of(params)
+    ep = params.ego
+
+    def one(key):
+        obs, state = env.reset(key, params)
+        ego, veh = state.ego, state.vehicles
+        vx, vy, vh = vehicle_poses(layout, veh)
+        ego_hit = boxes_overlap(ego.x, ego.y, ego.heading, ep.length, ep.width,
+                                vx, vy, vh, veh.length, veh.width) & veh.valid
+        pair = boxes_overlap(vx[:, None], vy[:, None], vh[:, None], veh.length[:, None],
+                             veh.width[:, None], vx[None], vy[None], vh[None],
+                             veh.length[None], veh.width[None])
+        both = veh.valid[:, None] & veh.valid[None, :] & ~jnp.eye(veh.s.shape[0], dtype=bool)
+        veh_off = box_off_road(layout, vx, vy, vh, veh.length, veh.width) & veh.valid
+        ego_off = box_off_road(layout, ego.x, ego.y, ego.heading, ep.length, ep.width)
+        finite = jnp.all(jnp.isfinite(obs)) & jnp.all(jnp.isfinite(vx) | ~veh.valid)
+        return {
+            "ego_hit": jnp.any(ego_hit),
+            "pair_hit": jnp.any(pair & both),
+            "veh_off": jnp.any(veh_off),
+            "ego_off": ego_off,
+            "not_finite": ~finite,
+            "num_valid": jnp.sum(veh.valid),
+        }
+
+    return jax.jit(jax.vmap(one))(keys)
+
+
+@pytest.mark.parametrize("scenario", SCENARIO_NAMES)
+def test_every_reset_is_collision_free_and_on_road(scenario):
+    env = IntersectionEnv(scenario)
+    params = env.default_params
+    out = scene_checks(env, params, jax.random.split(jax.random.PRNGKey(7), NUM_KEYS))
+    for flag in ("ego_hit", "pair_hit", "veh_off", "ego_off", "not_finite"):
+        bad = np.flatnonzero(np.asarray(out[flag]))
+        assert bad.size == 0, f"{scenario}: {flag} for {bad.size} keys, e.g. index {bad[:5]}"
+    # The scenes are not trivially empty.
+    assert float(np.mean(out["num_valid"])) > 3.0
+
+
+@pytest.mark.parametrize("scenario", SCENARIO_NAMES)
+def test_dense_traffic_resets_are_still_collision_free(scenario):
+    env = IntersectionEnv(scenario, max_vehicles=24)
+    params = env.default_params
+    from hybridhrl import replace_params
+
+    params = replace_params(params, density=120.0, min_spacing=7.0)
+    out = scene_checks(env, params, jax.random.split(jax.random.PRNGKey(3), 2000))
+    for flag in ("ego_hit", "pair_hit", "veh_off", "ego_off", "not_finite"):
+        assert not np.any(np.asarray(out[flag])), (scenario, flag)
+
+
+def resets(scenario, n, seed=0, **config):
+    env = IntersectionEnv(scenario, **config)
+    params = env.default_params
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    _, state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
+    return env, params, state
+
+
+def test_left_turn_ego_in_the_south_inner_lane_with_a_clear_road_ahead():
+    env, params, state = resets("left_turn", 2000)
+    layout = layout_of(params)
+    ego, veh = state.ego, state.vehicles
+    np.testing.assert_allclose(ego.x, 0.5 * params.lane_width)
+    np.testing.assert_allclose(ego.heading, np.pi / 2, atol=1e-6)
+    front_to_line = -ego.y - 0.5 * params.ego.length - layout.stop_line
+    sc = params.scene
+    assert np.all(front_to_line >= sc.ego_distance_min - 1e-4)
+    assert np.all(front_to_line <= sc.ego_distance_max + 1e-4)
+    assert np.all((ego.speed >= sc.ego_speed_min) & (ego.speed <= sc.ego_speed_max))
+    # Background: only oncoming (north-arm) cars, none northbound ahead of the ego.
+    arm = np.asarray(veh.route) // ROUTES_PER_ARM
+    assert np.all(arm[np.asarray(veh.valid)] == NORTH)
+    np.testing.assert_array_equal(state.task.blocked_lane, NO_LANE)
+
+
+def test_left_turn_targets_are_the_nearest_approaching_straight_cars():
+    env, params, state = resets("left_turn", 256)
+    layout = layout_of(params)
+    scenario = get_scenario("left_turn")
+
+    def one(s):
+        idx, present = scenario.targets(layout, s.ego, s.vehicles, s.task)
+        dist, crosses = conflict_distance(layout, s.vehicles)
+        return idx, present, dist, crosses
+
+    idx, present, dist, crosses = jax.vmap(one)(state)
+    idx, present, dist, crosses = map(np.asarray, (idx, present, dist, crosses))
+    for b in range(idx.shape[0]):
+        d = dist[b][idx[b]][present[b]]
+        assert np.all(np.diff(d) >= 0.0)  # nearest first
+        assert np.all(crosses[b][idx[b]][present[b]])
+        # Nothing approaching that is nearer than the last chosen target was skipped.
+        approaching = crosses[b] & (dist[b] > -(0.5 * 4.5 + 3.0))
+        n_present = int(present[b].sum())
+        assert n_present == min(3, int(approaching.sum()))
+        if n_present:
+            others = np.setdiff1d(np.flatnonzero(approaching), idx[b][present[b]])
+            assert np.all(dist[b][others] >= d.max())
+
+
+def test_go_straight_blocked_lane_frequencies_and_blocker_at_the_stop_line():
+    env, params, state = resets("go_straight", 6000, seed=1)
+    layout = layout_of(params)
+    blocked = np.asarray(state.task.blocked_lane)
+    freq = [np.mean(blocked == v) for v in (0, 1, NO_LANE)]
+    np.testing.assert_allclose(freq, [1 / 3, 1 / 3, 1 / 3], atol=0.03)
+    veh = state.vehicles
+    has = blocked != NO_LANE
+    np.testing.assert_array_equal(np.asarray(veh.valid[:, 0]), has)
+    np.testing.assert_array_equal(np.asarray(veh.held[:, 0]), has)
+    # The blocker's front bumper is at the stop line, in the blocked lane.
+    vx, vy, _ = vehicle_poses(layout, veh)
+    front = np.asarray(vy[:, 0]) + 0.5 * params.scene.vehicle_length
+    np.testing.assert_allclose(front[has], -float(layout.stop_line), atol=1e-3)
+    lane_x = np.asarray(lane_centre_x(layout, np.maximum(blocked, 0)))
+    np.testing.assert_allclose(np.asarray(vx[:, 0])[has], lane_x[has], atol=1e-4)
+    route0 = np.asarray(veh.route[:, 0])
+    assert np.all(route0[blocked == 0] == route_id(SOUTH, LEFT_TURN))
+    assert np.all(route0[blocked == 1] == route_id(SOUTH, STRAIGHT_OUTER))
+    # The ego starts in either lane, centred, heading north.
+    lane = np.asarray(state.task.start_lane)
+    np.testing.assert_allclose(np.mean(lane), 0.5, atol=0.03)
+    np.testing.assert_array_equal(np.asarray(jax.vmap(lambda e: ego_lane(layout, e))(state.ego)),
+                                  lane)
+
+
+def test_go_straight_keeps_the_ego_surroundings_clear():
+    env, params, state = resets("go_straight", 2000, seed=2)
+    layout = layout_of(params)
+    veh, ego = state.vehicles, state.ego
+    vx, vy, _ = vehicle_poses(layout, veh)
+    same_lane = np.abs(np.asarray(vx) - np.asarray(ego.x)[:, None]) < 0.5
+    flowing = np.asarray(veh.valid & ~veh.held) & same_lane
+    dy = np.asarray(vy) - np.asarray(ego.y)[:, None]
+    sc = params.scene
+    assert not np.any(flowing & (dy > -sc.ego_clear_behind) & (dy < sc.ego_clear_ahead))
+
+
+def test_zero_density_gives_empty_roads_and_padded_targets():
+    from hybridhrl import replace_params
+
+    env = IntersectionEnv("left_turn")
+    params = replace_params(env.default_params, density=0.0)
+    obs, state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(
+        jax.random.split(jax.random.PRNGKey(0), 64), params)
+    assert not np.any(np.asarray(state.vehicles.valid))
+    np.testing.assert_array_equal(np.asarray(obs[:, 6:]), 0.0)
