@@ -1,0 +1,113 @@
+"""`hybridhrl train`: train an agent on a scenario, many seeds at once.
+
+    hybridhrl train --scenario left_turn --agent hybrid2 --preset quick --seeds 3 --out runs/lt
+
+Leaves in --out: state.ckpt (resume with --resume), policy.ckpt (for `hybridhrl evaluate
+--policy`), curves.csv, eval.json / eval_seed{i}.json (500 test cases), summary.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from hybridhrl.train.config import AGENTS, EXPLORATION_READINGS, PRESETS
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="left_turn",
+                   help="left_turn or go_straight (dashes accepted)")
+    p.add_argument("--agent", default="hybrid2", help=f"one of {', '.join(AGENTS)}")
+    p.add_argument("--preset", default="quick",
+                   help=f"{', '.join(PRESETS)} or a path to a JSON config")
+    p.add_argument("--seeds", type=int, default=None, help="number of seeds trained side by side")
+    p.add_argument("--seed", type=int, default=None,
+                   help="root seed of the run (default: hybridhrl.evaluate.seeds.train_seed(0))")
+    p.add_argument("--out", default=None, help="output folder (checkpoints, curves, evaluation)")
+    p.add_argument("--resume", action="store_true", help="continue from --out/state.ckpt")
+    p.add_argument("--steps", type=int, default=None, help="override total_steps (per env)")
+    p.add_argument("--reading", default=None, choices=EXPLORATION_READINGS,
+                   help="reading of epsilon in the heuristic exploration")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=JSON",
+                   help="override a config field, e.g. --set num_envs=32 "
+                        "--set exploration.eta=0.95 (repeatable)")
+    p.add_argument("--no-eval", action="store_true", help="skip the final 500-case evaluation")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """'a.b=1' strings -> nested dict; values are JSON (bare words are strings)."""
+    out: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set {item!r} must look like FIELD=VALUE")
+        name, raw = item.split("=", 1)
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        node = out
+        *parents, leaf = name.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return out
+
+
+def build_config(args):
+    from hybridhrl.train.config import load_preset
+
+    if args.agent not in AGENTS:
+        raise ValueError(f"--agent = {args.agent!r} is not allowed; choose one of {list(AGENTS)}")
+    over = parse_overrides(args.set)
+    if args.seeds is not None:
+        over["num_seeds"] = args.seeds
+    if args.steps is not None:
+        over["total_steps"] = args.steps
+    if args.reading is not None:
+        over.setdefault("exploration", {})["reading"] = args.reading
+    return load_preset(args.preset, scenario=args.scenario, agent=args.agent, **over)
+
+
+def run(args) -> int:
+    from hybridhrl.evaluate.seeds import train_seed
+    from hybridhrl.train.checkpoint import CheckpointError
+
+    try:
+        config = build_config(args)
+        if args.seeds is not None and args.seeds < 1:
+            raise ValueError(f"--seeds = {args.seeds} must be >= 1")
+    except (ValueError, TypeError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    from hybridhrl.train.driver import run_training
+
+    seed = train_seed(0) if args.seed is None else args.seed
+    try:
+        summary = run_training(config, args.out, seed=seed, resume=args.resume,
+                               progress=not args.no_progress, final_eval=not args.no_eval)
+    except CheckpointError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    fe = summary.get("final_eval")
+    print(f"trained {config.agent} on {config.scenario}: {config.num_seeds} seed(s), "
+          f"{summary['env_steps_per_seed']} env steps per seed, {summary['wall_s']:.1f} s")
+    if fe:
+        keys = ("success", "collision", "off_road", "timeout", "behavior_reward",
+                "throttle_reward", "steering_reward", "steps")
+        print("  " + "  ".join(f"{k} {fe[k]['mean']:.3f}±{fe[k]['std']:.3f}" for k in keys
+                               if k in fe))
+    if args.out:
+        print(f"  results in {args.out}")
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="hybridhrl train", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,254 @@
+"""Typed, frozen training configuration and the named presets (configs/*.json).
+
+A `TrainConfig` fixes everything that shapes the compiled training program (static: sizes,
+bins, steps) plus the numeric knobs. Presets are JSON files named after the preset (`smoke`,
+`quick`, `paper`) holding a partial config (nested dicts); `load_preset(name, **overrides)`
+fills the rest from the defaults below. Per-scenario overrides live under the key
+`"per_scenario": {"left_turn": {...}, "go_straight": {...}}`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+from hybridhrl._checks import check_choice, check_range
+from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
+
+AGENTS = ("hybrid2", "hybrid3", "ddqn", "hybrid2-noheur")
+ARCHITECTURE = {"hybrid2": "hybrid2", "hybrid3": "hybrid3", "ddqn": "ddqn",
+                "hybrid2-noheur": "hybrid2"}
+EXPLORATION_READINGS = ("paper_box", "paper_text")
+PRESETS = ("smoke", "quick", "paper")
+PRESET_DIRS = (
+    Path(__file__).resolve().parents[3] / "configs",  # repository checkout
+    Path(__file__).resolve().parents[1] / "configs",  # installed package data
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkConfig:
+    """Network sizes and the discrete action sets.
+
+    Attributes:
+      hidden: hidden layer widths of every Q-network.
+      throttle_bins: number of throttle/brake values, evenly spaced in [-1, 1] (two-layer, DDQN).
+      steer_bins: number of steering values, evenly spaced in [-1, 1].
+      lateral_offsets: three-layer waypoint offsets from the option's reference path [m].
+      speed_levels: three-layer waypoint speeds as factors of the option's speed profile.
+      lookahead: three-layer waypoint distance along the reference path [m].
+    """
+
+    hidden: tuple = (128, 128)
+    throttle_bins: int = 9
+    steer_bins: int = 9
+    lateral_offsets: tuple = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    speed_levels: tuple = (0.0, 0.5, 1.0, 1.25)
+    lookahead: float = 8.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        object.__setattr__(self, "lateral_offsets", tuple(float(v) for v in self.lateral_offsets))
+        object.__setattr__(self, "speed_levels", tuple(float(v) for v in self.speed_levels))
+        if not self.hidden or min(self.hidden) < 1:
+            raise ValueError(f"NetworkConfig.hidden = {self.hidden!r} must be positive widths")
+        check_range("NetworkConfig", "throttle_bins", self.throttle_bins, 2, 101)
+        check_range("NetworkConfig", "steer_bins", self.steer_bins, 2, 101)
+        check_range("NetworkConfig", "lookahead", self.lookahead, 0.0, 100.0, low_open=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class ExplorationConfig:
+    """Adjusted heuristic exploration (Algorithms 1-2) and plain epsilon-greedy.
+
+    Attributes:
+      reading: 'paper_box' (exploration periods act with the rule, Gaussian noise with
+        probability epsilon) or 'paper_text' (epsilon is the probability of following the
+        noised rule instead of the greedy network).
+      period_episodes: k, episodes per period; periods alternate exploration / greedy.
+      eta: epsilon factor in (0, 1]: epsilon *= eta when returns improve, /= eta otherwise.
+      eps_min: lower clip of epsilon (upper clip is 1).
+      action_noise: std of the Gaussian noise on continuous controls (units of [-1, 1]).
+      threshold_noise: std of the log-normal factor on the rule's thresholds (option noise).
+      waypoint_noise_lateral: std of the noise on the rule's waypoint position [m] (3-layer).
+      waypoint_noise_speed: std of the noise on the rule's waypoint speed [m/s] (3-layer).
+      greedy_eps_start: epsilon-greedy (baselines): initial probability of a random action.
+      greedy_eps_end: final probability.
+      greedy_decay_steps: env steps per env over which it decays linearly.
+    """
+
+    reading: str = "paper_box"
+    period_episodes: int = 8
+    eta: float = 0.98
+    eps_min: float = 0.05
+    action_noise: float = 0.3
+    threshold_noise: float = 0.3
+    waypoint_noise_lateral: float = 0.7
+    waypoint_noise_speed: float = 2.0
+    greedy_eps_start: float = 1.0
+    greedy_eps_end: float = 0.05
+    greedy_decay_steps: int = 2000
+
+    def __post_init__(self):
+        o = "ExplorationConfig"
+        check_choice(o, "reading", self.reading, EXPLORATION_READINGS)
+        check_range(o, "period_episodes", self.period_episodes, 1, 10**6)
+        check_range(o, "eta", self.eta, 0.0, 1.0, low_open=True)
+        check_range(o, "eps_min", self.eps_min, 0.0, 1.0)
+        for name in ("action_noise", "threshold_noise", "waypoint_noise_lateral",
+                     "waypoint_noise_speed"):
+            check_range(o, name, getattr(self, name), 0.0)
+        check_range(o, "greedy_eps_start", self.greedy_eps_start, 0.0, 1.0)
+        check_range(o, "greedy_eps_end", self.greedy_eps_end, 0.0, 1.0)
+        check_range(o, "greedy_decay_steps", self.greedy_decay_steps, 1)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """One training run (one agent, one scenario; seeds are vmapped).
+
+    Attributes:
+      scenario: 'left_turn' or 'go_straight'.
+      agent: 'hybrid2', 'hybrid3', 'ddqn' or 'hybrid2-noheur'.
+      num_seeds: seeds trained side by side (vmap).
+      num_envs: B, parallel environments per seed.
+      total_steps: env steps per env (iterations); one iteration steps all B envs once.
+      chunk_steps: iterations per compiled chunk (one `lax.scan`); logging granularity.
+      replay_capacity: transitions held per seed (wraps around).
+      batch_size: transitions per gradient update.
+      warmup_steps: iterations before the first update.
+      updates_per_step: gradient updates per iteration.
+      learning_rate: Adam step size.
+      gamma: discount per step.
+      huber_delta: Huber loss threshold.
+      target_period: updates between hard copies into the target networks.
+      option_hold: N, steps a behavior option is held (N-step option return, eq. 4).
+      eval_every: chunks between held-out evaluations (0: only at the end).
+      eval_cases: held-out cases per periodic evaluation.
+      eval_seed: PRNG seed of the held-out cases of the periodic evaluation.
+      checkpoint_every: chunks between checkpoints (0: only at the end).
+      env_overrides: flat EnvParams overrides, e.g. {"density": 30}.
+      network: `NetworkConfig`.
+      exploration: `ExplorationConfig`.
+    """
+
+    scenario: str = "left_turn"
+    agent: str = "hybrid2"
+    num_seeds: int = 1
+    num_envs: int = 16
+    total_steps: int = 2000
+    chunk_steps: int = 250
+    replay_capacity: int = 50_000
+    batch_size: int = 128
+    warmup_steps: int = 50
+    updates_per_step: int = 1
+    learning_rate: float = 1e-3
+    gamma: float = 0.98
+    huber_delta: float = 1.0
+    target_period: int = 250
+    option_hold: int = 1
+    eval_every: int = 0
+    eval_cases: int = 100
+    eval_seed: int = 12345
+    checkpoint_every: int = 0
+    env_overrides: Any = dataclasses.field(default_factory=dict)
+    network: NetworkConfig = NetworkConfig()
+    exploration: ExplorationConfig = ExplorationConfig()
+
+    def __post_init__(self):
+        o = "TrainConfig"
+        object.__setattr__(self, "scenario", canonical_name(str(self.scenario)))
+        check_choice(o, "scenario", self.scenario, SCENARIO_NAMES)
+        check_choice(o, "agent", self.agent, AGENTS)
+        ints = {"num_seeds": (1, 1024), "num_envs": (1, 65536), "total_steps": (1, 10**9),
+                "chunk_steps": (1, 10**7), "replay_capacity": (1, 10**8),
+                "batch_size": (1, 10**6), "warmup_steps": (0, 10**9),
+                "updates_per_step": (0, 1000), "target_period": (1, 10**9),
+                "option_hold": (1, 1000), "eval_every": (0, 10**6), "eval_cases": (1, 10**6),
+                "checkpoint_every": (0, 10**6)}
+        for name, (lo, hi) in ints.items():
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool):
+                raise ValueError(f"{o}.{name} = {v!r} must be an integer in [{lo}, {hi}]")
+            check_range(o, name, v, lo, hi)
+        check_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
+        check_range(o, "gamma", self.gamma, 0.0, 1.0)
+        check_range(o, "huber_delta", self.huber_delta, 0.0, low_open=True)
+        if isinstance(self.network, dict):
+            object.__setattr__(self, "network", NetworkConfig(**self.network))
+        if isinstance(self.exploration, dict):
+            object.__setattr__(self, "exploration", ExplorationConfig(**self.exploration))
+        object.__setattr__(self, "env_overrides", dict(self.env_overrides))
+
+    # Hashable despite the dict field (jit caches key on the config).
+    def __hash__(self):
+        return hash(json.dumps(self.to_dict(), sort_keys=True))
+
+    @property
+    def architecture(self) -> str:
+        """'hybrid2', 'hybrid3' or 'ddqn'."""
+        return ARCHITECTURE[self.agent]
+
+    @property
+    def heuristic(self) -> bool:
+        """Whether the agent uses the adjusted heuristic exploration (else epsilon-greedy)."""
+        return self.agent in ("hybrid2", "hybrid3")
+
+    @property
+    def num_chunks(self) -> int:
+        return -(-self.total_steps // self.chunk_steps)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        for sub in ("network", "exploration"):
+            d[sub] = {k: list(v) if isinstance(v, tuple) else v for k, v in d[sub].items()}
+        return d
+
+    def replace(self, **kw) -> TrainConfig:
+        return from_dict({**self.to_dict(), **kw})
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def from_dict(d: dict) -> TrainConfig:
+    """Build a config from a (possibly partial, nested) dict; unknown keys are refused."""
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(d) - fields)
+    if unknown:
+        raise ValueError(f"TrainConfig has no field {unknown[0]!r}; known fields: {sorted(fields)}")
+    d = dict(d)
+    for sub, cls in (("network", NetworkConfig), ("exploration", ExplorationConfig)):
+        if isinstance(d.get(sub), dict):
+            names = {f.name for f in dataclasses.fields(cls)}
+            bad = sorted(set(d[sub]) - names)
+            if bad:
+                raise ValueError(f"{cls.__name__} has no field {bad[0]!r}; known: {sorted(names)}")
+            d[sub] = cls(**d[sub])
+    return TrainConfig(**d)
+
+
+def preset_path(name: str) -> Path:
+    for folder in PRESET_DIRS:
+        p = folder / f"{name}.json"
+        if p.is_file():
+            return p
+    raise ValueError(f"preset = {name!r} is not allowed; choose one of {list(PRESETS)}")
+
+
+def load_preset(name: str, scenario: str = "left_turn", agent: str = "hybrid2",
+                **overrides) -> TrainConfig:
+    """The preset `name` ('smoke', 'quick', 'paper' or a JSON path) for scenario and agent."""
+    path = Path(name) if name.endswith(".json") else preset_path(name)
+    raw = {k: v for k, v in json.loads(path.read_text()).items() if not k.startswith("_")}
+    scenario = canonical_name(scenario)
+    per_scen = raw.pop("per_scenario", {}).get(scenario, {})
+    per_agent = raw.pop("per_agent", {}).get(agent, {})
+    merged = _merge(_merge(_merge(raw, per_scen), per_agent), overrides)
+    return from_dict({**merged, "scenario": scenario, "agent": agent})

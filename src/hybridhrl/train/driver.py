@@ -1,0 +1,245 @@
+"""The Python outer loop over compiled chunks: progress bar, CSV/JSON logs, held-out
+evaluation (test_X curves), checkpoints, resume, and the final 500-case evaluation.
+
+Files written to `out_dir`:
+  state.ckpt     full training state of every seed (resume with resume=True)
+  policy.ckpt    greedy networks of every seed (what `hybridhrl evaluate --policy` loads)
+  curves.csv     one row per chunk and seed: training rates, rewards, epsilon, losses, and
+                 test_* columns on the rows where a held-out evaluation ran
+  summary.json   config, wall-clock, steps and the final evaluation summary over seeds
+  eval.json / eval_seed{i}.json  final evaluation on the test cases (harness format)
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hybridhrl.train import checkpoint as ckpt
+from hybridhrl.train.config import TrainConfig, from_dict
+from hybridhrl.train.greedy_eval import OUTCOMES, rollout_cases
+from hybridhrl.train.loop import LAYER_KEYS, Trainer, make_train, seed_keys
+
+NUM_TEST_CASES = 500
+
+
+# ---------------------------------------------------------------------------- helpers
+def chunk_rows(metrics: dict, chunk: int, config: TrainConfig, wall: float) -> list[dict]:
+    """CSV rows (one per seed) from the chunk metrics (arrays of shape (S,))."""
+    m = {k: np.asarray(v) for k, v in metrics.items()}
+    rows = []
+    for s in range(config.num_seeds):
+        n = int(m["episodes"][s])
+        den = max(n, 1)
+        row = {"chunk": chunk, "seed": s, "steps": (chunk + 1) * config.chunk_steps,
+               "env_steps": (chunk + 1) * config.chunk_steps * config.num_envs,
+               "episodes": n, "total_episodes": int(m["total_episodes"][s]),
+               "return": float(m["return"][s]) / den,
+               "length": float(m["length"][s]) / den,
+               "epsilon": float(m["epsilon"][s]), "wall_s": round(wall, 3)}
+        for k in OUTCOMES:
+            row[k] = float(m[k][s]) / den
+        for k in LAYER_KEYS:
+            row[k] = float(m[k][s]) / den
+        for k in m:
+            if k.startswith("loss"):
+                row[k] = float(m[k][s])
+        rows.append(row)
+    return rows
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    cols: list[str] = []
+    for r in rows:
+        cols += [k for k in r if k not in cols]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols)
+    w.writeheader()
+    w.writerows(rows)
+    ckpt.atomic_write_text(path, buf.getvalue())
+
+
+def read_csv(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def heldout_eval(trainer: Trainer, nets, num_cases: int, seed: int) -> dict:
+    """Greedy evaluation of every seed's networks on `num_cases` fixed cases: (S,) means."""
+    keys = jax.random.split(jax.random.PRNGKey(seed), num_cases)
+    fn = _eval_fn(trainer, num_cases)
+    res = fn(nets, keys)
+    return {k: np.asarray(jnp.mean(jnp.asarray(v, jnp.float32), axis=-1)) for k, v in res.items()}
+
+
+_EVAL_CACHE: dict = {}
+
+
+def _eval_fn(trainer: Trainer, num_cases: int):
+    key = (trainer.config, num_cases)
+    if key not in _EVAL_CACHE:
+        def one(nets, keys):
+            return rollout_cases(trainer.env, trainer.env_params, trainer.policy(nets), keys)
+
+        _EVAL_CACHE[key] = eqx.filter_jit(eqx.filter_vmap(one, in_axes=(0, None)))
+    return _EVAL_CACHE[key]
+
+
+def policy_header(config: TrainConfig, kind: str, chunk: int, step: int) -> dict:
+    return {"kind": kind, "config": config.to_dict(), "scenario": config.scenario,
+            "agent": config.agent, "chunk": chunk, "step": step, "num_seeds": config.num_seeds}
+
+
+def state_like(trainer: Trainer):
+    return eqx.filter_eval_shape(trainer.init, seed_keys(0, trainer.config.num_seeds))
+
+
+def nets_like(trainer: Trainer):
+    from hybridhrl.agents.hybrid import init_networks
+
+    keys = seed_keys(0, trainer.config.num_seeds)
+    return eqx.filter_eval_shape(jax.vmap(lambda k: init_networks(k, trainer.spec)), keys)
+
+
+def load_policy_checkpoint(path, seed: int = 0):
+    """The greedy `HybridPolicy` of seed `seed` stored in a checkpoint (policy or state)."""
+    header = ckpt.read_header(path)
+    config = from_dict(header["config"])
+    trainer = make_train(config)
+    if header["kind"] == "policy":
+        _, nets = ckpt.load(path, nets_like(trainer), kind="policy")
+    else:
+        _, state = ckpt.load(path, state_like(trainer), kind="train_state")
+        nets = state.nets
+    if not 0 <= seed < config.num_seeds:
+        raise ValueError(f"seed = {seed} is out of range; the checkpoint holds seeds "
+                         f"[0, {config.num_seeds - 1}]")
+    one = jax.tree_util.tree_map(lambda x: x[seed] if eqx.is_array(x) else x, nets)
+    return trainer.policy(one), header
+
+
+def final_evaluation(trainer: Trainer, nets, out_dir: Path, num_cases: int = NUM_TEST_CASES):
+    """Evaluate every seed on the test cases; write eval JSON files; return per-seed dicts."""
+    results = []
+    for s in range(trainer.config.num_seeds):
+        one = jax.tree_util.tree_map(lambda x, s=s: x[s] if eqx.is_array(x) else x, nets)
+        policy = trainer.policy(one)
+        res = _harness_evaluate(trainer, policy, num_cases)
+        res["train_seed"] = s
+        ckpt.atomic_write_text(out_dir / f"eval_seed{s}.json", json.dumps(res, indent=2))
+        results.append(res)
+    ckpt.atomic_write_text(out_dir / "eval.json", json.dumps(results[0], indent=2))
+    return results
+
+
+def _harness_evaluate(trainer, policy, num_cases):
+    """The evaluation harness's metrics for `policy` on its fixed test cases."""
+    from hybridhrl.evaluate import metrics, rollout  # noqa: PLC0415
+    from hybridhrl.evaluate.seeds import EVAL_SEED  # noqa: PLC0415
+
+    rec, _ = rollout.rollout(trainer.env, policy, trainer.env_params,
+                             rollout.test_keys(EVAL_SEED, num_cases), chunk=250)
+    return {"policy": trainer.config.agent, "scenario": trainer.config.scenario,
+            "num_cases": num_cases, "eval_seed": EVAL_SEED,
+            "metrics": metrics.summarize(rec, float(trainer.env_params.dt))}
+
+
+# ---------------------------------------------------------------------------- main loop
+def run_training(config: TrainConfig, out_dir=None, *, seed: int = 0, resume: bool = False,
+                 progress: bool = True, max_chunks: int | None = None,
+                 final_eval: bool = True, log=print) -> dict:
+    """Train `config.num_seeds` seeds side by side; returns a summary dict.
+
+    `max_chunks` stops after that many chunks in this call (as if interrupted; the state
+    checkpoint is written first), so that a later `resume=True` call finishes the run.
+    """
+    trainer = make_train(config)
+    out = Path(out_dir) if out_dir is not None else None
+    state_path = out / "state.ckpt" if out else None
+    rows: list[dict] = []
+    start_chunk = 0
+    if resume and state_path is not None and state_path.is_file():
+        header = ckpt.read_header(state_path)
+        if header.get("config") != config.to_dict():
+            raise ckpt.CheckpointError(
+                f"checkpoint {str(state_path)!r} was written for another config; resume with "
+                "the same preset and options, or use a fresh --out folder")
+        _, state = ckpt.load(state_path, state_like(trainer), kind="train_state")
+        start_chunk = int(header["chunk"]) + 1
+        rows = [r for r in read_csv(out / "curves.csv") if int(r["chunk"]) < start_chunk]
+        log(f"resuming from chunk {start_chunk} of {config.num_chunks}")
+    else:
+        state = trainer.init(seed_keys(seed, config.num_seeds))
+    wall0 = time.time()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.num_chunks, initial=start_chunk, unit="chunk",
+                   desc=f"{config.agent}/{config.scenario}")
+    chunks_run = 0
+    last_chunk = start_chunk - 1
+    for chunk in range(start_chunk, config.num_chunks):
+        if max_chunks is not None and chunks_run >= max_chunks:
+            break
+        t0 = time.time()
+        state, metrics = trainer.chunk(state)
+        metrics = jax.device_get(metrics)
+        dt = time.time() - t0
+        new_rows = chunk_rows(metrics, chunk, config, time.time() - wall0)
+        last = chunk == config.num_chunks - 1
+        if config.eval_every and ((chunk + 1) % config.eval_every == 0 or last):
+            ev = heldout_eval(trainer, state.nets, config.eval_cases, config.eval_seed)
+            for s, r in enumerate(new_rows):
+                for k, v in ev.items():
+                    r[f"test_{k}"] = float(v[s])
+        rows += new_rows
+        chunks_run += 1  # noqa: SIM113
+        last_chunk = chunk
+        if out is not None:
+            write_csv(out / "curves.csv", rows)
+            if last or (config.checkpoint_every and (chunk + 1) % config.checkpoint_every == 0) \
+                    or (max_chunks is not None and chunks_run >= max_chunks):
+                ckpt.save(state_path, state, policy_header(
+                    config, "train_state", chunk, int(np.asarray(state.step)[0])))
+        if bar is not None:
+            succ = float(np.sum(metrics["success"]) / max(np.sum(metrics["episodes"]), 1))
+            sps = config.chunk_steps * config.num_envs * config.num_seeds / dt
+            bar.set_postfix(episodes=int(np.sum(metrics["total_episodes"])), success=f"{succ:.2f}",
+                            eps=f"{float(np.mean(metrics['epsilon'])):.2f}", sps=f"{sps:.0f}")
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    wall = time.time() - wall0
+    summary = {"config": config.to_dict(), "wall_s": wall, "chunks_done": last_chunk + 1,
+               "finished": last_chunk + 1 >= config.num_chunks,
+               "steps_per_env": (last_chunk + 1) * config.chunk_steps,
+               "env_steps_per_seed": (last_chunk + 1) * config.chunk_steps * config.num_envs}
+    if summary["finished"] and out is not None:
+        ckpt.save(out / "policy.ckpt", state.nets, policy_header(
+            config, "policy", last_chunk, int(np.asarray(state.step)[0])))
+        if final_eval:
+            res = final_evaluation(trainer, state.nets, out)
+            summary["final_eval"] = aggregate_evals(res)
+        ckpt.atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
+    summary["state"] = state
+    return summary
+
+
+def aggregate_evals(results: list[dict]) -> dict:
+    """Mean and standard deviation over seeds of every numeric metric."""
+    metrics = [r.get("metrics", r) for r in results]
+    keys = [k for k, v in metrics[0].items() if isinstance(v, int | float)]
+    return {k: {"mean": float(np.mean([m[k] for m in metrics])),
+                "std": float(np.std([m[k] for m in metrics])),
+                "per_seed": [float(m[k]) for m in metrics]} for k in keys}

@@ -1,0 +1,44 @@
+"""Double DQN targets and the Huber loss, rlax style (one transition; vmap over a batch).
+
+Time-indexed names: `q_tm1` Q-values at the state where the action was taken, `a_tm1` that
+action, `r_t` the reward that followed, `discount_t` the discount (gamma, times 0 on a true
+termination, gamma**n for an n-step return), `q_t_value` the target network's Q-values at the
+next state and `q_t_selector` the online network's Q-values there (paper eq. 3, in the usual
+van Hasselt form: the online network selects, the target network evaluates).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def double_q_target(r_t, discount_t, q_t_value, q_t_selector):
+    """Y = r_t + discount_t * q_t_value[argmax q_t_selector]; no gradient flows through it."""
+    a_star = jnp.argmax(q_t_selector, axis=-1)
+    bootstrap = jnp.take_along_axis(q_t_value, a_star[..., None], axis=-1)[..., 0]
+    return jax.lax.stop_gradient(r_t + discount_t * bootstrap)
+
+
+def double_q_learning(q_tm1, a_tm1, r_t, discount_t, q_t_value, q_t_selector):
+    """TD error Y - q_tm1[a_tm1] of Double Q-learning, shape (...)."""
+    target = double_q_target(r_t, discount_t, q_t_value, q_t_selector)
+    q_a = jnp.take_along_axis(q_tm1, jnp.asarray(a_tm1)[..., None], axis=-1)[..., 0]
+    return target - q_a
+
+
+def huber_loss(x, delta: float = 1.0):
+    """0.5 x^2 for |x| <= delta, else delta (|x| - 0.5 delta)."""
+    ax = jnp.abs(x)
+    quad = jnp.minimum(ax, delta)
+    return 0.5 * quad**2 + delta * (ax - quad)
+
+
+def n_step_return(rewards, discounts):
+    """Discounted sum of rewards r_1..r_n with per-step discounts d_1..d_n (shape (n,)).
+
+    G = r_1 + d_1 r_2 + d_1 d_2 r_3 + ...; the bootstrap discount is prod(d).
+    Returns (G, prod(d)).
+    """
+    cum = jnp.concatenate([jnp.ones((1,), discounts.dtype), jnp.cumprod(discounts)[:-1]])
+    return jnp.sum(cum * rewards), jnp.prod(discounts)
