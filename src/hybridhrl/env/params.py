@@ -23,7 +23,7 @@ class EnvConfig:
 
     Attributes:
       scenario: 'left_turn' or 'go_straight' (dashes accepted).
-      max_vehicles: number of background-vehicle slots, 1..64.
+      max_vehicles: number of background-vehicle slots, 2..64.
       observation: 'paper' (the paper's features) or 'extended' (adds relative positions).
     """
 
@@ -112,7 +112,12 @@ def _sub_structs(params: EnvParams):
 
 
 def param_names(params: EnvParams | None = None) -> dict[str, str]:
-    """Every settable field name mapped to where it lives ('' = EnvParams itself)."""
+    """Every settable field name mapped to where it lives ('' = EnvParams itself).
+
+    Each sub-struct field is reachable as `group.field` (e.g. 'idm.max_accel'); the bare name
+    also works and means the first group that has it, in the order EnvParams, ego, traffic,
+    idm, signal, scene, reward (so bare 'max_accel' is the ego's; use 'idm.max_accel' for IDM).
+    """
     params = params or EnvParams()
     names = {f.name: "" for f in dataclasses.fields(params)
              if not isinstance(getattr(params, f.name), eqx.Module)}
@@ -120,21 +125,29 @@ def param_names(params: EnvParams | None = None) -> dict[str, str]:
         for f in dataclasses.fields(sub):
             if not isinstance(getattr(sub, f.name), eqx.Module):
                 names.setdefault(f.name, where)
+                names[f"{where}.{f.name}"] = where
     return names
 
 
 def replace_params(params: EnvParams, **overrides) -> EnvParams:
     """A copy of `params` with fields replaced by flat names, e.g. density=30, dt=0.05.
 
+    Qualified names select the group: `replace_params(p, **{"idm.max_accel": 2.0})`.
     Raises ValueError for an unknown name or a value out of range.
     """
     names = param_names(params)
     unknown = sorted(set(overrides) - set(names))
     if unknown:
-        raise ValueError(f"EnvParams has no field {unknown[0]!r}; known fields: {sorted(names)}")
+        known = sorted(n for n in names if "." not in n)
+        raise ValueError(f"EnvParams has no field {unknown[0]!r}; known fields: {known} "
+                         "(or 'group.field', groups ego, traffic, idm, signal, scene, reward)")
     groups: dict[str, dict] = {}
     for key, value in overrides.items():
-        groups.setdefault(names[key], {})[key] = value
+        field = key.split(".")[-1]
+        group = groups.setdefault(names[key], {})
+        if field in group:
+            raise ValueError(f"EnvParams field {key!r} is given twice")
+        group[field] = value
     top = groups.pop("", {})
     subs = _sub_structs(params)
     idm_new = dataclasses.replace(subs["idm"], **groups.pop("idm", {}))
