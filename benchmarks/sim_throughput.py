@@ -16,57 +16,8 @@ import argparse
 import json
 import time
 
-import jax
-import jax.numpy as jnp
-
-from hybridhrl import AutoReset, IntersectionEnv
-
-
-def make_rollout(env, params, batch: int, steps: int):
-    """A jitted function key -> final carry that runs `steps` batched random-action steps."""
-    auto = AutoReset(env)
-    v_reset = jax.vmap(auto.reset, in_axes=(0, None))
-    v_step = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
-
-    def run(key):
-        key_reset, key_run = jax.random.split(key)
-        _, state = v_reset(jax.random.split(key_reset, batch), params)
-
-        def body(carry, _):
-            state, key, acc = carry
-            key, key_act, key_env = jax.random.split(key, 3)
-            action = jax.random.uniform(key_act, (batch, 2), minval=-1.0, maxval=1.0)
-            obs, state, reward, term, trunc, info = v_step(
-                jax.random.split(key_env, batch), state, action, params)
-            return (state, key, acc + reward.sum() + obs.sum()), None
-
-        (state, _, acc), _ = jax.lax.scan(body, (state, key_run, 0.0), None, length=steps)
-        return acc
-
-    return jax.jit(run)
-
-
-def measure(scenario: str, batch: int, steps: int, repeats: int = 3) -> dict:
-    env = IntersectionEnv(scenario)
-    params = env.default_params
-    run = make_rollout(env, params, batch, steps)
-    t0 = time.perf_counter()
-    jax.block_until_ready(run(jax.random.PRNGKey(0)))
-    compile_s = time.perf_counter() - t0
-    best = float("inf")
-    for r in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(run(jax.random.PRNGKey(r + 1)))
-        best = min(best, time.perf_counter() - t0)
-    return {
-        "scenario": scenario,
-        "batch": batch,
-        "steps": steps,
-        "steps_per_s": batch * steps / best,
-        "seconds": best,
-        "compile_s": compile_s,
-        "backend": jax.default_backend(),
-    }
+# The measurement itself lives in the package, shared with `hybridhrl bench` and the demo.
+from hybridhrl.bench import make_rollout, measure  # noqa: F401  (re-exported for scripts)
 
 
 def measure_highway_env(steps: int = 300) -> dict | None:
