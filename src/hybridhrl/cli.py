@@ -30,6 +30,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
              "render a demo episode of each scenario and print the simulator throughput"),
     "render": ("hybridhrl.commands.render", "render one episode to a GIF or MP4"),
     "bench": ("hybridhrl.commands.bench", "measure simulator throughput (env steps/s)"),
+    "evaluate": ("hybridhrl.commands.evaluate",
+                 "evaluate a policy on the fixed test cases (the paper's table)"),
 }
 
 

@@ -26,8 +26,8 @@ STOP_DECEL = 2.5  # [m/s^2] least braking applied when asked to stop (no creepin
 class ControllerParams(eqx.Module):
     """Gains of the path and speed controllers (numeric leaves; vmappable)."""
 
-    lookahead_min: float = 4.0  # look-ahead distance at standstill [m]
-    lookahead_time: float = 0.6  # look-ahead grows by speed * this [s]
+    lookahead_min: float = 2.0  # look-ahead distance at standstill [m]
+    lookahead_time: float = 0.25  # look-ahead grows by speed * this [s]
     speed_gain: float = 1.0  # k_p of the speed loop [1/s]: accel = k_p (v_target - v)
     jerk_limit: float = 20.0  # rate limit of the commanded acceleration [m/s^3]
 

@@ -33,7 +33,7 @@ class WaypointGrid:
 
     lateral_offsets: tuple = (-1.0, -0.5, 0.0, 0.5, 1.0)
     speed_levels: tuple = (0.0, 0.5, 1.0, 1.25)
-    lookahead: float = 8.0
+    lookahead: float = 5.0
     relative_speed: bool = True
 
     def __post_init__(self):

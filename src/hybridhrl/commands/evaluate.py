@@ -1,0 +1,71 @@
+"""`hybridhrl evaluate`: a policy on a scenario's fixed test cases, in the paper's table layout.
+
+    hybridhrl evaluate --scenario left-turn --policy rule [--episodes N] [--seed S] [--out FILE]
+
+The test cases come from the fixed evaluation seed (`hybridhrl.evaluate.seeds.EVAL_SEED`,
+disjoint from tuning and training seeds); `--out` writes the result JSON whose top-level keys
+`scenario`, `policy`, `episodes`, `seed`, `metrics` are stable (see `evaluate.harness`).
+"""
+
+from __future__ import annotations
+
+from hybridhrl.commands import add_scenario_argument, int_at_least, writable_file
+
+CHUNK = 100  # episodes per compiled call (drives the progress bar)
+
+
+def add_arguments(parser):
+    add_scenario_argument(parser, allow_both=True, default="both")
+    parser.add_argument("--policy", default="rule", metavar="NAME",
+                        help="policy name (default: rule)")
+    parser.add_argument("--episodes", type=int_at_least(1), default=None,
+                        help="number of test cases (default: 500, the paper's)")
+    parser.add_argument("--seed", type=int_at_least(0), default=None,
+                        help="evaluation seed (default: the fixed test seed)")
+    parser.add_argument("--out", default=None, metavar="FILE",
+                        help="write the results as JSON (.json); with --scenario both, one "
+                        "document holding a list under 'results'")
+    parser.add_argument("--no-paper", action="store_true",
+                        help="do not print the paper's rows beside ours")
+
+
+def run(args) -> int:
+    from hybridhrl.commands import scenarios_of
+
+    out = None if args.out is None else writable_file(args.out, (".json",))
+    import sys
+
+    from tqdm.auto import tqdm
+
+    from hybridhrl.evaluate.harness import evaluate_policy, write_result
+    from hybridhrl.evaluate.policies import load_policy
+    from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
+    from hybridhrl.evaluate.tables import format_table, with_paper
+
+    episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
+    seed = EVAL_SEED if args.seed is None else args.seed
+    scenarios = scenarios_of(args.scenario)
+    policies = {s: load_policy(args.policy, s) for s in scenarios}  # fails early on a bad name
+    docs = []
+    for scenario in scenarios:
+        with tqdm(total=episodes, desc=f"{scenario} {args.policy} (compile + run)",
+                  unit="ep", leave=False, file=sys.stderr, disable=None) as bar:
+            doc = evaluate_policy(scenario, policies[scenario], policy_name=args.policy,
+                                  episodes=episodes, seed=seed, chunk=min(CHUNK, episodes),
+                                  progress=bar.update)
+        docs.append(doc)
+        m = doc["metrics"]
+        rows = [(args.policy, m)]
+        if not args.no_paper:
+            rows = with_paper(scenario, rows)
+        title = (f"{scenario.replace('_', '-')}: {args.policy}, {episodes} test cases, "
+                 f"seed {seed}, density {doc['density']:g} veh/km/lane")
+        print(format_table(rows, title))
+        ttc = m["time_to_cross"]
+        print(f"min TTC {m['min_ttc']:.2f} s | mean jerk {m['mean_jerk']:.2f} m/s^3 | "
+              f"time to cross {'-' if ttc is None else f'{ttc:.1f} s'} | return "
+              f"{m['return']:.2f} | {doc['wall_time_s']:.1f} s wall (incl. compile)\n")
+    if out is not None:
+        write_result(out, docs[0] if len(docs) == 1 else {"results": docs})
+        print(f"wrote {out}")
+    return 0

@@ -1,0 +1,87 @@
+"""Evaluate a policy on a scenario's fixed test cases; the result document of `--out`.
+
+Result JSON (stable keys): `scenario`, `policy`, `episodes`, `seed`, `metrics` (see
+`evaluate.metrics.METRIC_KEYS`), plus `density`, `env_params` (flat overrides used),
+`wall_time_s` and `records` (per-episode `outcome`, `steps`, `return`, `option_share`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from hybridhrl.env.env import IntersectionEnv
+from hybridhrl.env.params import default_params
+from hybridhrl.evaluate.metrics import summarize
+from hybridhrl.evaluate.rollout import OUTCOMES, rollout, test_keys
+from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
+from hybridhrl.scenarios.base import canonical_name
+
+RESULT_VERSION = 1
+
+
+def records_dict(rec) -> dict:
+    """Per-episode records as JSON-ready lists."""
+    steps = np.asarray(rec.steps)
+    return {
+        "outcome": [OUTCOMES[i] for i in np.asarray(rec.outcome).tolist()],
+        "steps": steps.tolist(),
+        "return": np.round(np.asarray(rec.ret), 4).tolist(),
+        "option_share": np.round(np.asarray(rec.proactive_steps) / np.maximum(steps, 1),
+                                 4).tolist(),
+    }
+
+
+def evaluate_policy(scenario: str, policy, *, policy_name: str | None = None,
+                    episodes: int = NUM_TEST_CASES, seed: int = EVAL_SEED, params=None,
+                    env=None, chunk: int | None = None, progress=None) -> dict:
+    """Roll `policy` out on `episodes` test cases of `seed`; returns the result document."""
+    name = canonical_name(scenario)
+    env = IntersectionEnv(name) if env is None else env
+    params = default_params(name) if params is None else params
+    keys = test_keys(seed, episodes)
+    t0 = time.perf_counter()
+    rec, _ = rollout(env, policy, params, keys, chunk=chunk, progress=progress)
+    jax.block_until_ready(rec)
+    wall = time.perf_counter() - t0
+    return {
+        "format_version": RESULT_VERSION,
+        "scenario": name,
+        "policy": policy_name or getattr(policy, "name", type(policy).__name__),
+        "episodes": int(episodes),
+        "seed": int(seed),
+        "metrics": summarize(rec, float(params.dt)),
+        "density": float(params.scene.density),
+        "wall_time_s": round(wall, 3),
+        "records": records_dict(rec),
+    }
+
+
+def write_result(path, doc: dict) -> None:
+    """Write the result JSON atomically (temp file, fsync, rename)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(doc, f, indent=2)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def check_writable(path) -> str | None:
+    """None when `path` can be written, else a one-line reason."""
+    p = Path(path)
+    if p.exists() and p.is_dir():
+        return f"--out {path!s} is a directory"
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.exists():
+        return f"--out {path!s}: directory {parent!s} does not exist"
+    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        return f"--out {path!s} is not writable"
+    return None

@@ -1,0 +1,173 @@
+"""Batched evaluation rollouts of any `Policy` (learned or rule) over fixed test cases.
+
+No auto-reset: every episode runs `max_steps` steps under `lax.scan`, and once it ends (a
+terminal event or truncation) its state and its record are frozen by a done mask. Episodes are
+vmapped; one compiled call evaluates the whole batch.
+
+Per-episode key use: `key -> (reset, policy init, run)`, and step t of the run uses
+`fold_in(run, t) -> (act, env step)`; so episode i of a seed is the same scene for every policy.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from hybridhrl.env.observation import TTC_MAX
+from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
+from hybridhrl.train.hybrid_reward import hybrid_reward
+
+OUTCOMES = ("success", "collision", "off_road", "timeout")
+SUCCESS, COLLISION, OFF_ROAD, TIMEOUT = 0, 1, 2, 3
+
+
+class EpisodeRecord(eqx.Module):
+    """What one episode produced; every field has the batch shape (E,)."""
+
+    outcome: jnp.ndarray  # int32 index into OUTCOMES
+    steps: jnp.ndarray  # int32 steps until the episode ended
+    ret: jnp.ndarray  # sum of the env's scalar reward
+    behavior_reward: jnp.ndarray  # sums of the hybrid per-layer rewards (active option)
+    throttle_reward: jnp.ndarray
+    steering_reward: jnp.ndarray
+    min_ttc: jnp.ndarray  # smallest time-to-collision with any car seen [s] (capped)
+    jerk_sum: jnp.ndarray  # sum over steps of |(jerk_long, jerk_lat)| [m/s^3]
+    proactive_steps: jnp.ndarray  # int32 steps with option 1 (GO / LANE_CHANGE)
+    start_lane: jnp.ndarray  # int32 task facts, for breakdowns
+    blocked_lane: jnp.ndarray
+
+
+class Trajectory(eqx.Module):
+    """Per-step ego trace, each (E, T); frozen after the end (see `alive`)."""
+
+    x: jnp.ndarray
+    y: jnp.ndarray
+    heading: jnp.ndarray
+    speed: jnp.ndarray
+    option: jnp.ndarray
+    waypoint: jnp.ndarray
+    alive: jnp.ndarray  # bool: the step belongs to the episode
+
+
+def test_keys(seed: int = EVAL_SEED, episodes: int = NUM_TEST_CASES):
+    """The per-episode keys (episodes, 2) of a seed; the first n keys do not depend on n."""
+    if episodes < 1:
+        raise ValueError(f"episodes = {episodes!r} must be >= 1")
+    root = jax.random.PRNGKey(int(seed))
+    return jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.arange(episodes))
+
+
+def _freeze(done, old, new):
+    return jax.tree_util.tree_map(lambda o, n: jnp.where(done, o, n), old, new)
+
+
+def _outcome(info):
+    return jnp.where(info["collision"], COLLISION, jnp.where(
+        info["off_road"], OFF_ROAD, jnp.where(info["success"], SUCCESS, TIMEOUT))).astype(jnp.int32)
+
+
+def _episode(env, policy, params, num_steps: int, trajectory: bool, key):
+    k_reset, k_init, k_run = jax.random.split(key, 3)
+    obs, state = env.reset(k_reset, params)
+    pstate = policy.init(k_init, obs, state, params)
+    f0 = jnp.float32(0.0)
+    rec = EpisodeRecord(
+        outcome=jnp.int32(TIMEOUT), steps=jnp.int32(0), ret=f0, behavior_reward=f0,
+        throttle_reward=f0, steering_reward=f0, min_ttc=jnp.float32(TTC_MAX), jerk_sum=f0,
+        proactive_steps=jnp.int32(0), start_lane=state.task.start_lane,
+        blocked_lane=state.task.blocked_lane,
+    )
+
+    def body(carry, t):
+        obs, state, pstate, rec, done = carry
+        k_act, k_step = jax.random.split(jax.random.fold_in(k_run, t))
+        out, pstate_new = policy.act(k_act, pstate, obs, state, params)
+        obs_new, state_new, reward, term, trunc, info = env.step(k_step, state, out.action,
+                                                                 params)
+        hr = hybrid_reward(info, out.option, params.reward)
+        ended = term | trunc
+        rec_new = EpisodeRecord(
+            outcome=jnp.where(ended, _outcome(info), rec.outcome),
+            steps=rec.steps + 1,
+            ret=rec.ret + reward,
+            behavior_reward=rec.behavior_reward + hr["behavior"],
+            throttle_reward=rec.throttle_reward + hr["throttle"],
+            steering_reward=rec.steering_reward + hr["steering"],
+            min_ttc=jnp.minimum(rec.min_ttc, info["min_ttc"]),
+            jerk_sum=rec.jerk_sum + jnp.hypot(info["jerk_long"], info["jerk_lat"]),
+            proactive_steps=rec.proactive_steps + (out.option == 1).astype(jnp.int32),
+            start_lane=rec.start_lane,
+            blocked_lane=rec.blocked_lane,
+        )
+        carry_new = (obs_new, state_new, pstate_new, rec_new, done | ended)
+        carry_out = _freeze(done, carry, carry_new)
+        trace = None
+        if trajectory:
+            e = carry_out[1].ego
+            trace = Trajectory(x=e.x, y=e.y, heading=e.heading, speed=e.speed,
+                               option=jnp.where(done, -1, out.option),
+                               waypoint=jnp.where(done, -1, out.waypoint), alive=~done)
+        return carry_out, trace
+
+    carry = (obs, state, pstate, rec, jnp.array(False))
+    (_, _, _, rec, _), trace = jax.lax.scan(body, carry, jnp.arange(num_steps))
+    return rec, trace
+
+
+@eqx.filter_jit
+def _rollout_jit(env, policy, params, keys, num_steps, trajectory):
+    run = lambda k: _episode(env, policy, params, num_steps, trajectory, k)  # noqa: E731
+    return jax.vmap(run)(keys)
+
+
+def as_dynamic(tree):
+    """Turn the Python-number leaves of an equinox pytree into arrays (one compile for all
+    values: thresholds in a grid search, densities in a sweep)."""
+    return jax.tree_util.tree_map(
+        lambda v: jnp.asarray(v) if isinstance(v, (int, float)) and not isinstance(v, bool)
+        else v, tree)
+
+
+def rollout(env, policy, params, keys, *, trajectory: bool = False, chunk: int | None = None,
+            progress=None):
+    """Run every episode of `keys` (E, 2) to its end under `policy`.
+
+    Args:
+      env: an `IntersectionEnv` (static).
+      policy: any `agents.base.Policy`; array leaves stay traced (no recompile when they change).
+      params: `EnvParams`; its `max_steps` (a concrete number) fixes the scan length.
+      keys: per-episode keys, see `test_keys`.
+      trajectory: also return the per-step ego `Trajectory` (E, T).
+      chunk: evaluate at most this many episodes per compiled call (memory bound).
+      progress: optional callable(n) told after each chunk how many episodes it finished.
+
+    Returns:
+      (EpisodeRecord with fields (E,), Trajectory or None).
+    """
+    num_steps = int(params.max_steps)
+    dyn_params = as_dynamic(params)
+    keys = jnp.asarray(keys)
+    n = keys.shape[0]
+    chunk = n if chunk is None else max(1, int(chunk))
+    recs, traces = [], []
+    for start in range(0, n, chunk):
+        part = keys[start:start + chunk]
+        if part.shape[0] < chunk and n > chunk:  # pad the last chunk: one compiled shape
+            pad = jnp.repeat(part[-1:], chunk - part.shape[0], axis=0)
+            rec, tr = _rollout_jit(env, policy, dyn_params, jnp.concatenate([part, pad]),
+                                   num_steps, trajectory)
+            cut = lambda a, m=part.shape[0]: a[:m]  # noqa: E731
+            rec = jax.tree_util.tree_map(cut, rec)
+            tr = None if tr is None else jax.tree_util.tree_map(cut, tr)
+        else:
+            rec, tr = _rollout_jit(env, policy, dyn_params, part, num_steps, trajectory)
+        recs.append(rec)
+        traces.append(tr)
+        if progress is not None:
+            jax.block_until_ready(rec)
+            progress(int(part.shape[0]))
+    cat = lambda *xs: jnp.concatenate(xs)  # noqa: E731
+    rec = jax.tree_util.tree_map(cat, *recs)
+    trace = None if not trajectory else jax.tree_util.tree_map(cat, *traces)
+    return rec, trace

@@ -1,0 +1,71 @@
+"""The controllers track a straight lane and the left-turn arc on a free road."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from agent_scenes import base, no_cars, run_policy, with_ego, with_task
+
+from hybridhrl.agents.pid import (
+    ControllerParams,
+    accel_to_throttle,
+    speed_control,
+    steer_to_point,
+    track_waypoint,
+)
+from hybridhrl.agents.rule import RulePolicy, RuleThresholds
+from hybridhrl.scenarios.left_turn import EGO_ROUTE
+from hybridhrl.sim.bicycle import EgoParams, make_ego
+from hybridhrl.sim.layout import make_layout, project_to_route
+
+STRAIGHT_BOUND = 0.05  # [m] steady cross-track error on a straight lane (after settling)
+ARC_BOUND = 0.35  # [m] largest cross-track error through the left-turn arc
+
+
+def test_steering_sign_and_saturation():
+    p, c = EgoParams(), ControllerParams()
+    ego = make_ego(0.0, 0.0, jnp.pi / 2, 5.0)
+    assert steer_to_point(ego, -3.0, 10.0, p, c) > 0.0  # point to the left: steer left
+    assert steer_to_point(ego, 3.0, 10.0, p, c) < 0.0
+    assert abs(float(steer_to_point(ego, 0.0, 10.0, p, c))) < 1e-6
+    assert float(steer_to_point(ego, -5.0, -1.0, p, c)) == pytest.approx(1.0)  # behind-left
+
+
+def test_speed_control_directions_and_limits():
+    p, c = EgoParams(), ControllerParams(jerk_limit=1e6)
+    slow = make_ego(0.0, 0.0, 0.0, 2.0)
+    assert speed_control(slow, 8.0, p, c, 0.1) > 0.0
+    assert speed_control(slow, 0.0, p, c, 0.1) < 0.0
+    assert float(speed_control(make_ego(0.0, 0.0, 0.0, 0.0), 0.0, p, c, 0.1)) <= 0.0
+    assert float(accel_to_throttle(100.0, p)) == 1.0 and float(accel_to_throttle(-100.0, p)) == -1.0
+    a = track_waypoint(slow, jnp.array([0.0, 10.0, 5.0]), p, c, 0.1)
+    assert a.shape == (2,) and bool(jnp.all(jnp.abs(a) <= 1.0))
+
+
+def test_tracks_straight_lane_from_an_offset():
+    env, params, state = base("go_straight")
+    state = with_task(no_cars(with_ego(state, 1.75 + 0.8, -60.0, jnp.pi / 2 + 0.1, 6.0)), 0, -1)
+    rec = jax.jit(lambda st: run_policy(env, params, st, RulePolicy("go_straight"), 90))(state)
+    alive = np.asarray(rec["alive"])
+    x = np.asarray(rec["x"])[alive]
+    assert not np.asarray(rec["collision"]).any() and not np.asarray(rec["off_road"]).any()
+    assert np.max(np.abs(x[40:] - 1.75)) < STRAIGHT_BOUND  # settled within 4 s
+    assert np.max(np.abs(x - 1.75)) < 1.0  # no overshoot beyond the start offset
+    assert np.asarray(rec["success"]).any()
+
+
+def test_tracks_left_turn_arc_on_free_road():
+    env, params, state = base("left_turn")
+    state = no_cars(with_ego(state, 1.75, -25.0, jnp.pi / 2, 5.0))
+    policy = RulePolicy("left_turn", RuleThresholds())
+    rec = jax.jit(lambda st: run_policy(env, params, st, policy, 150))(state)
+    alive = np.asarray(rec["alive"])
+    assert np.asarray(rec["success"]).any()
+    assert np.all(np.asarray(rec["option"])[alive] == 1)  # nothing oncoming: GO throughout
+    layout = make_layout(params.lane_width, params.arm_length, params.stop_line_gap)
+    _, lat, _ = project_to_route(layout.routes, jnp.int32(EGO_ROUTE), rec["x"], rec["y"])
+    lat = np.abs(np.asarray(lat))[alive]
+    assert lat.max() < ARC_BOUND, lat.max()
+    assert not np.asarray(rec["off_road"]).any()
