@@ -106,10 +106,10 @@ def from_policy(policy, params) -> Callable:
 
 
 def rule_policy(env, params) -> Callable:
-    """The rule baseline (`hybridhrl.agents.rule.RulePolicy`) with its default thresholds."""
-    from hybridhrl.agents.rule import RulePolicy
+    """The rule baseline (`hybridhrl.agents.rule.RulePolicy`) with its tuned thresholds."""
+    from hybridhrl.evaluate.policies import load_policy
 
-    return from_policy(RulePolicy(env.config.scenario), params)
+    return from_policy(load_policy("rule", env.config.scenario), params)
 
 
 # name -> factory (env, params) -> policy_fn. Learned agents and checkpoint paths are
@@ -128,9 +128,13 @@ def resolve_policy(name: str | None, env, params) -> Callable:
     Raises ValueError naming the allowed choices for an unknown name.
     """
     name = name or DEFAULT_POLICY
-    if name not in POLICIES:
-        raise ValueError(f"--policy {name!r} is unknown; choose one of {sorted(POLICIES)}")
-    return POLICIES[name](env, params)
+    if name in POLICIES:
+        return POLICIES[name](env, params)
+    from hybridhrl.evaluate.policies import POLICY_FACTORIES, load_policy
+
+    if name in POLICY_FACTORIES or not name.isidentifier():  # evaluation names, checkpoints
+        return from_policy(load_policy(name, env.config.scenario), params)
+    raise ValueError(f"--policy {name!r} is unknown; choose one of {sorted(POLICIES)}")
 
 
 def option_caption(scenario: str) -> Callable:

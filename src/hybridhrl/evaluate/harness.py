@@ -18,7 +18,7 @@ import numpy as np
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.metrics import summarize
-from hybridhrl.evaluate.rollout import OUTCOMES, rollout, test_keys
+from hybridhrl.evaluate.rollout import OUTCOMES, case_keys, rollout
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 from hybridhrl.scenarios.base import canonical_name
 
@@ -44,7 +44,7 @@ def evaluate_policy(scenario: str, policy, *, policy_name: str | None = None,
     name = canonical_name(scenario)
     env = IntersectionEnv(name) if env is None else env
     params = default_params(name) if params is None else params
-    keys = test_keys(seed, episodes)
+    keys = case_keys(seed, episodes)
     t0 = time.perf_counter()
     rec, _ = rollout(env, policy, params, keys, chunk=chunk, progress=progress)
     jax.block_until_ready(rec)

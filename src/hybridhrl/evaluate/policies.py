@@ -2,15 +2,13 @@
 
 `load_policy(name_or_path, scenario)` returns an `agents.base.Policy`. Extend `POLICY_FACTORIES`
 (name -> factory(scenario) -> Policy), or `load_policy` for paths (the training helper's
-checkpoints). `policy_fn_for_render` adapts a stateful Policy to the render hook's
-`policy_fn(obs, state, key) -> action`.
+checkpoints). `hybridhrl render --policy` resolves names through
+`hybridhrl.commands.policies.resolve_policy`, which falls back to `load_policy`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-
-import jax
 
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 
@@ -41,23 +39,3 @@ def load_policy(name_or_path: str, scenario: str):
     if name_or_path in POLICY_FACTORIES:
         return POLICY_FACTORIES[name_or_path](name)
     raise ValueError(f"unknown policy {name_or_path!r}; choose one of {policy_names()}")
-
-
-def policy_fn_for_render(policy, params) -> Callable:
-    """A `policy_fn(obs, state, key) -> action (2,)` that runs `policy` episode by episode.
-
-    The policy state lives in the closure; it is re-initialized whenever `state.step == 0`
-    (a new episode). Meant for the Python frame loop of rendering, not for jit.
-    """
-    act = jax.jit(lambda key, ps, obs, st: policy.act(key, ps, obs, st, params))
-    init = jax.jit(lambda key, obs, st: policy.init(key, obs, st, params))
-    holder = {"ps": None}
-
-    def policy_fn(obs, state, key):
-        k_init, k_act = jax.random.split(key)
-        if holder["ps"] is None or int(state.step) == 0:
-            holder["ps"] = init(k_init, obs, state)
-        out, holder["ps"] = act(k_act, holder["ps"], obs, state)
-        return out.action
-
-    return policy_fn

@@ -50,7 +50,7 @@ class Trajectory(eqx.Module):
     alive: jnp.ndarray  # bool: the step belongs to the episode
 
 
-def test_keys(seed: int = EVAL_SEED, episodes: int = NUM_TEST_CASES):
+def case_keys(seed: int = EVAL_SEED, episodes: int = NUM_TEST_CASES):
     """The per-episode keys (episodes, 2) of a seed; the first n keys do not depend on n."""
     if episodes < 1:
         raise ValueError(f"episodes = {episodes!r} must be >= 1")
@@ -137,7 +137,7 @@ def rollout(env, policy, params, keys, *, trajectory: bool = False, chunk: int |
       env: an `IntersectionEnv` (static).
       policy: any `agents.base.Policy`; array leaves stay traced (no recompile when they change).
       params: `EnvParams`; its `max_steps` (a concrete number) fixes the scan length.
-      keys: per-episode keys, see `test_keys`.
+      keys: per-episode keys, see `case_keys`.
       trajectory: also return the per-step ego `Trajectory` (E, T).
       chunk: evaluate at most this many episodes per compiled call (memory bound).
       progress: optional callable(n) told after each chunk how many episodes it finished.

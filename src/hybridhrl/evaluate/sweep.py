@@ -18,7 +18,7 @@ import sys
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate import tune as tuning
-from hybridhrl.evaluate.rollout import test_keys
+from hybridhrl.evaluate.rollout import case_keys
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES, TUNE_SEED
 from hybridhrl.scenarios.base import canonical_name
 
@@ -41,7 +41,7 @@ def density_sweep(scenario: str, densities, *, retune: bool = False,
     """Rows {density, thresholds, metrics[, tuning_metrics]} for each density."""
     name = canonical_name(scenario)
     env = IntersectionEnv(name)
-    keys = test_keys(seed, episodes)
+    keys = case_keys(seed, episodes)
     rows = []
     it = list(densities) if progress is None else progress(list(densities))
     for d in it:

@@ -24,7 +24,7 @@ from hybridhrl.agents.rule import RulePolicy, RuleThresholds
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.metrics import summarize
-from hybridhrl.evaluate.rollout import as_dynamic, rollout, test_keys
+from hybridhrl.evaluate.rollout import as_dynamic, case_keys, rollout
 from hybridhrl.evaluate.seeds import NUM_TEST_CASES, TUNE_SEED
 from hybridhrl.scenarios.base import canonical_name
 
@@ -72,7 +72,7 @@ def tune(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES, seed: in
     params = default_params(name) if params is None else params
     grid = GRIDS[name] if grid is None else grid
     base = RuleThresholds() if base is None else base
-    keys = test_keys(seed, episodes)
+    keys = case_keys(seed, episodes)
     results = []
     points = grid_points(grid)
     it = points if progress is None else progress(points)

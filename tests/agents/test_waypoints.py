@@ -1,0 +1,57 @@
+"""The trajectory layer's waypoint grid."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from agent_scenes import base, no_cars, with_ego, with_task
+
+from hybridhrl.agents import options
+from hybridhrl.agents.waypoints import (
+    WaypointGrid,
+    nearest_waypoint,
+    num_waypoints,
+    rule_waypoint,
+    waypoint_action,
+    waypoint_targets,
+)
+
+
+def test_grid_size_and_validation():
+    grid = WaypointGrid(lateral_offsets=(-1.0, 0.0, 1.0), speed_levels=(0.0, 1.0))
+    assert num_waypoints(grid) == 6
+    with pytest.raises(ValueError, match="speed_levels"):
+        WaypointGrid(speed_levels=(-1.0,))
+    with pytest.raises(ValueError, match="lookahead"):
+        WaypointGrid(lookahead=0.0)
+
+
+def test_candidates_offset_the_reference_point_and_snap_back():
+    _, params, state = base("go_straight")
+    state = with_task(no_cars(with_ego(state, 1.75, -40.0, jnp.pi / 2, 6.0)), 0, -1)
+    grid = WaypointGrid(lateral_offsets=(-1.0, 0.0, 1.0), speed_levels=(0.5, 1.0), lookahead=6.0)
+    cands = np.asarray(waypoint_targets("go_straight", options.CONSERVATIVE, state, params, grid))
+    assert cands.shape == (6, 3)
+    # Offset-major order; positive offsets are to the left (west when heading north).
+    assert cands[0, 0] == pytest.approx(1.75 + 1.0) and cands[4, 0] == pytest.approx(1.75 - 1.0)
+    assert np.allclose(cands[:, 1], -40.0 + 6.0)
+    own = rule_waypoint("go_straight", options.CONSERVATIVE, state, params, grid)
+    assert np.allclose(cands[3], np.asarray(own), atol=1e-5)  # offset 0, factor 1
+    assert cands[2, 2] == pytest.approx(0.5 * cands[3, 2])
+    for k in range(6):
+        assert int(nearest_waypoint(jnp.asarray(cands), jnp.asarray(cands[k]))) == k
+
+
+def test_waypoint_action_is_bounded_and_vmappable():
+    _, params, state = base("left_turn")
+    grid = WaypointGrid()
+
+    def act(option):
+        wps = waypoint_targets("left_turn", option, state, params, grid)
+        return jax.vmap(lambda w: waypoint_action(state, params, w))(wps)
+
+    acts = jax.jit(jax.vmap(act))(jnp.array([0, 1]))
+    assert acts.shape == (2, num_waypoints(grid), 2)
+    assert bool(jnp.all(jnp.abs(acts) <= 1.0))

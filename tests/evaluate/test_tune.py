@@ -1,0 +1,43 @@
+"""Threshold grid search plumbing and the tuned presets."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from hybridhrl.agents.rule import RuleThresholds
+from hybridhrl.evaluate import tune
+from hybridhrl.evaluate.seeds import EVAL_SEED, TUNE_SEED
+
+
+def test_grid_points_cover_the_product():
+    pts = tune.grid_points({"a": (1, 2), "b": (3, 4, 5)})
+    assert len(pts) == 6 and {"a": 2, "b": 5} in pts
+
+
+def test_preset_round_trip(tmp_path):
+    th = RuleThresholds(lt_time_gap=1.7, gs_gap_ahead=4.0)
+    path = tmp_path / "rule.json"
+    tune.write_preset(path, "left-turn", th, {"return": 1.0}, episodes=10, seed=TUNE_SEED,
+                      density=50.0, command="python -m hybridhrl.evaluate.tune ...",
+                      grid={"lt_time_gap": (1.0, 1.7)})
+    doc = json.loads(path.read_text())
+    assert doc["scenario"] == "left_turn" and doc["command"].startswith("python -m")
+    assert tune.load_preset("left_turn", path) == th
+
+
+@pytest.mark.parametrize("scenario", ["left_turn", "go_straight"])
+def test_shipped_presets_match_the_code_defaults(scenario):
+    """The tuned thresholds live in configs/ (with their command) and as code defaults."""
+    path = tune.preset_path(scenario)
+    if not path.exists():
+        pytest.skip("no configs folder next to the package (installed without the repo)")
+    doc = json.loads(path.read_text())
+    assert doc["tuning"]["seed"] == TUNE_SEED != EVAL_SEED
+    prefix = "lt_" if scenario == "left_turn" else "gs_"
+    default = RuleThresholds()
+    for f in dataclasses.fields(RuleThresholds):
+        if f.name.startswith(prefix):
+            assert doc["thresholds"][f.name] == pytest.approx(getattr(default, f.name)), f.name
