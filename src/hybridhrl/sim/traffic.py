@@ -54,8 +54,8 @@ def leader_gaps(layout: Layout, veh: Vehicles):
     """Nearest leader among the background vehicles, for each vehicle.
 
     A vehicle j leads vehicle i when it is ahead on the same route, ahead in the same incoming
-    lane while still on (or just past) the entry straight, or ahead in the exit lane that i
-    merges into.
+    lane until it is a car length into its exit straight (a turner's box still reaches into
+    the straight path early in its turn), or ahead in the exit lane that i merges into.
 
     Returns:
       gap: bumper-to-bumper gap [m], FREE_GAP when there is no leader, shape (N,).
@@ -69,8 +69,7 @@ def leader_gaps(layout: Layout, veh: Vehicles):
     de = e[None, :] - e[:, None]
     same_route = veh.route[:, None] == veh.route[None, :]
     same_entry = (r.entry_lane[:, None] == r.entry_lane[None, :]) & (
-        veh.s[None, :] <= (r.len_entry + veh.length)[None, :]
-    )
+        e[None, :] <= veh.length[None, :])
     same_exit = (r.exit_lane[:, None] == r.exit_lane[None, :]) & (
         e[None, :] >= -veh.length[None, :])
     diff = jnp.where(same_route | same_entry, ds, de)
