@@ -130,6 +130,10 @@ class TrainConfig:
       eval_seed: PRNG seed of the held-out cases of the periodic evaluation.
       checkpoint_every: chunks between checkpoints (0: only at the end).
       env_overrides: flat EnvParams overrides, e.g. {"density": 30}.
+      observation: 'paper' (the paper's 24 features) or 'extended' (adds relative positions,
+        steering angle and lane-centre deviation).
+      reward_scale: factor on every reward before learning (Q-values stay O(10)); the logged
+        rewards are unscaled.
       network: `NetworkConfig`.
       exploration: `ExplorationConfig`.
     """
@@ -154,6 +158,8 @@ class TrainConfig:
     eval_seed: int = 12345
     checkpoint_every: int = 0
     env_overrides: Any = dataclasses.field(default_factory=dict)
+    observation: str = "paper"
+    reward_scale: float = 0.1
     network: NetworkConfig = NetworkConfig()
     exploration: ExplorationConfig = ExplorationConfig()
 
@@ -176,6 +182,8 @@ class TrainConfig:
         check_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
         check_range(o, "gamma", self.gamma, 0.0, 1.0)
         check_range(o, "huber_delta", self.huber_delta, 0.0, low_open=True)
+        check_choice(o, "observation", self.observation, ("paper", "extended"))
+        check_range(o, "reward_scale", self.reward_scale, 0.0, low_open=True)
         if isinstance(self.network, dict):
             object.__setattr__(self, "network", NetworkConfig(**self.network))
         if isinstance(self.exploration, dict):

@@ -148,7 +148,7 @@ def _harness_evaluate(trainer, policy, num_cases):
     from hybridhrl.evaluate.seeds import EVAL_SEED  # noqa: PLC0415
 
     rec, _ = rollout.rollout(trainer.env, policy, trainer.env_params,
-                             rollout.test_keys(EVAL_SEED, num_cases), chunk=250)
+                             rollout.case_keys(EVAL_SEED, num_cases), chunk=250)
     return {"policy": trainer.config.agent, "scenario": trainer.config.scenario,
             "num_cases": num_cases, "eval_seed": EVAL_SEED,
             "metrics": metrics.summarize(rec, float(trainer.env_params.dt))}

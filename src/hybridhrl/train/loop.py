@@ -115,7 +115,7 @@ class Trainer:
 
     def __post_init__(self):
         c = self.config
-        env = IntersectionEnv(c.scenario)
+        env = IntersectionEnv(c.scenario, observation=c.observation)
         object.__setattr__(self, "env", env)
         object.__setattr__(self, "auto_env", AutoReset(env))
         object.__setattr__(self, "env_params", default_params(c.scenario, **c.env_overrides))
@@ -258,12 +258,13 @@ class Trainer:
         b_acc = b_acc + b_disc * hr["behavior"]
         b_disc = b_disc * c.gamma
         option_ends = (left <= 0) | done
+        k = c.reward_scale
         transition = {
             "obs": slots.obs, "option": jnp.maximum(d.option, 0), "throttle": d.throttle,
-            "steer": d.steer, "waypoint": d.waypoint, "r_b": hr["behavior"],
-            "r_t": hr["throttle"], "r_s": hr["steering"], "r_p": r_p, "r": r,
+            "steer": d.steer, "waypoint": d.waypoint, "r_b": k * hr["behavior"],
+            "r_t": k * hr["throttle"], "r_s": k * hr["steering"], "r_p": k * r_p, "r": k * r,
             "next_obs": info["final_obs"], "terminated": termf, "b_obs": b_obs,
-            "r_bn": b_acc, "disc_bn": b_disc * (1.0 - termf),
+            "r_bn": k * b_acc, "disc_bn": b_disc * (1.0 - termf),
             "valid_b": option_ends.astype(jnp.float32),
         }
         ep_return = slots.ep_return + r
@@ -386,18 +387,29 @@ class Trainer:
 
     # ------------------------------------------------------------------ pure whole run
     def train(self, keys):
-        """The whole run as one pure function of the seed keys (S, 2): (state, metrics (S, C))."""
-        state = self.init(keys)
+        """The whole run as one pure function of the seed keys (S, 2).
 
-        def body(st, _):
-            return jax.vmap(self._chunk)(st)
+        Returns (final state, metrics with leaves of shape (num_chunks, S)).
+        """
+        if "_train_jit" not in self.__dict__:
+            def run(keys):
+                state = jax.vmap(self._init)(keys)
+                return jax.lax.scan(lambda st, _: jax.vmap(self._chunk)(st), state, None,
+                                    length=self.config.num_chunks)
 
-        return jax.lax.scan(body, state, None, length=self.config.num_chunks)
+            object.__setattr__(self, "_train_jit", jax.jit(run))
+        return self._train_jit(keys)
+
+
+_TRAINERS: dict = {}
 
 
 def make_train(config: TrainConfig) -> Trainer:
-    """The training program of `config`; `make_train(c).train(keys)` runs it all."""
-    return Trainer(config)
+    """The training program of `config` (cached per config, so compiled code is shared);
+    `make_train(c).train(keys)` runs it all."""
+    if config not in _TRAINERS:
+        _TRAINERS[config] = Trainer(config)
+    return _TRAINERS[config]
 
 
 def seed_keys(seed: int, num_seeds: int):

@@ -1,0 +1,89 @@
+"""The compiled training loop: determinism, seeds, no retracing, interrupt and resume."""
+
+from __future__ import annotations
+
+import csv
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from hybridhrl.train.driver import run_training
+from hybridhrl.train.loop import make_train, seed_keys
+
+
+def arrays(tree):
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves(eqx.filter(tree, eqx.is_array))]
+
+
+def same(a, b):
+    return all(np.array_equal(x, y) for x, y in zip(arrays(a), arrays(b), strict=True))
+
+
+def test_seeds_differ_and_a_seed_repeats_exactly(tiny):
+    trainer = make_train(tiny)
+    s1, m1 = trainer.chunk(trainer.init(seed_keys(0, 2)))
+    s2, m2 = trainer.chunk(trainer.init(seed_keys(0, 2)))
+    assert same(s1, s2)
+    assert all(np.array_equal(np.asarray(m1[k]), np.asarray(m2[k])) for k in m1)
+    w = np.asarray(s1.nets.behavior.mlp.layers[0].weight)
+    assert not np.array_equal(w[0], w[1])  # the two seeds differ
+    obs = np.asarray(s1.slots.obs)
+    assert not np.array_equal(obs[0], obs[1])
+    # No retracing: one compiled chunk for repeated calls with the same shapes.
+    trainer.chunk(s1)
+    assert trainer.chunk._cache_size() == 1
+
+
+def test_replay_and_counters_advance(tiny):
+    trainer = make_train(tiny)
+    s, m = trainer.chunk(trainer.init(seed_keys(1, 2)))
+    assert np.asarray(s.step).tolist() == [4, 4]
+    assert np.asarray(s.replay.size).tolist() == [8, 8]  # 4 iterations x 2 envs
+    assert np.asarray(s.updates).tolist() == [2, 2]  # updates after the warmup of 2
+    assert set(m) >= {"episodes", "success", "collision", "off_road", "timeout", "epsilon",
+                      "loss_b", "loss_t", "loss_s"}
+
+
+def test_pure_train_matches_chunk_by_chunk(tiny):
+    trainer = make_train(tiny)
+    keys = seed_keys(3, 2)
+    state, metrics = trainer.train(keys)
+    s = trainer.init(keys)
+    for _ in range(tiny.num_chunks):
+        s, _ = trainer.chunk(s)
+    assert metrics["episodes"].shape == (tiny.num_chunks, 2)
+    w_a = np.asarray(state.nets.behavior.mlp.layers[0].weight)
+    w_b = np.asarray(s.nets.behavior.mlp.layers[0].weight)
+    np.testing.assert_allclose(w_a, w_b, rtol=1e-5, atol=1e-6)
+    assert np.array_equal(np.asarray(state.step), np.asarray(s.step))
+
+
+def test_interrupted_run_resumes_and_finishes(tmp_path, tiny):
+    full = run_training(tiny, tmp_path / "full", seed=5, progress=False, final_eval=False)
+    part = run_training(tiny, tmp_path / "cut", seed=5, progress=False, final_eval=False,
+                        max_chunks=1, log=lambda *a: None)
+    assert not part["finished"] and (tmp_path / "cut" / "state.ckpt").is_file()
+    assert not (tmp_path / "cut" / "policy.ckpt").exists()
+    done = run_training(tiny, tmp_path / "cut", seed=5, progress=False, final_eval=False,
+                        resume=True, log=lambda *a: None)
+    assert done["finished"] and (tmp_path / "cut" / "policy.ckpt").is_file()
+    assert same(full["state"], done["state"])
+    with open(tmp_path / "cut" / "curves.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["chunk"]) for r in rows] == [c for c in range(tiny.num_chunks) for _ in (0, 1)]
+    with open(tmp_path / "full" / "curves.csv") as f:
+        rows_full = list(csv.DictReader(f))
+    assert [r["episodes"] for r in rows] == [r["episodes"] for r in rows_full]
+
+
+def test_resume_with_other_config_refused(tmp_path, tiny):
+    import pytest
+
+    from hybridhrl.train.checkpoint import CheckpointError
+
+    run_training(tiny, tmp_path, seed=5, progress=False, final_eval=False, max_chunks=1,
+                 log=lambda *a: None)
+    with pytest.raises(CheckpointError, match="another config"):
+        run_training(tiny.replace(learning_rate=0.5), tmp_path, resume=True, progress=False,
+                     final_eval=False, log=lambda *a: None)

@@ -1,0 +1,49 @@
+"""Double DQN target and Huber loss against hand-computed values."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import pytest
+
+from hybridhrl.train.losses import double_q_learning, double_q_target, huber_loss, n_step_return
+
+
+def test_double_q_target_selects_online_evaluates_target():
+    q_t_selector = jnp.array([1.0, 5.0, 2.0])  # online argmax: action 1
+    q_t_value = jnp.array([10.0, 3.0, 20.0])  # target evaluates action 1 -> 3
+    y = double_q_target(jnp.float32(1.0), jnp.float32(0.9), q_t_value, q_t_selector)
+    assert float(y) == pytest.approx(1.0 + 0.9 * 3.0)
+
+
+def test_double_q_learning_td_error_batch():
+    q_tm1 = jnp.array([[1.0, 2.0], [0.5, -1.0]])
+    a_tm1 = jnp.array([1, 0])
+    r_t = jnp.array([0.5, -2.0])
+    discount_t = jnp.array([0.99, 0.0])  # second transition terminated
+    q_t_value = jnp.array([[4.0, 8.0], [100.0, 100.0]])
+    q_t_selector = jnp.array([[0.0, 1.0], [1.0, 0.0]])
+    td = double_q_learning(q_tm1, a_tm1, r_t, discount_t, q_t_value, q_t_selector)
+    # (0.5 + 0.99 * 8) - 2 ; (-2 + 0) - 0.5
+    assert jnp.allclose(td, jnp.array([0.5 + 0.99 * 8.0 - 2.0, -2.5]))
+
+
+def test_no_gradient_through_target():
+    import jax
+
+    def f(qv):
+        return double_q_learning(jnp.array([1.0, 2.0]), 0, 0.0, 0.9, qv, jnp.array([0.0, 1.0]))
+
+    g = jax.grad(f)(jnp.array([3.0, 4.0]))
+    assert jnp.all(g == 0.0)
+
+
+def test_huber_loss_values():
+    x = jnp.array([0.0, 0.5, -1.0, 3.0, -4.0])
+    assert jnp.allclose(huber_loss(x, 1.0), jnp.array([0.0, 0.125, 0.5, 2.5, 3.5]))
+    assert jnp.allclose(huber_loss(jnp.array([3.0]), 2.0), jnp.array([4.0]))  # 2*(3-1)
+
+
+def test_n_step_return():
+    g, d = n_step_return(jnp.array([1.0, 2.0, 3.0]), jnp.array([0.5, 0.5, 0.5]))
+    assert float(g) == pytest.approx(1.0 + 0.5 * 2.0 + 0.25 * 3.0)
+    assert float(d) == pytest.approx(0.125)
