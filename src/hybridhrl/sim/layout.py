@@ -56,6 +56,18 @@ class Routes(eqx.Module):
     radius: jnp.ndarray  # turn radius [m] (1 for straight routes, unused)
     entry_lane: jnp.ndarray  # int, global incoming-lane id = 2 * arm + lane index
     exit_lane: jnp.ndarray  # int, global outgoing-lane id = 2 * arm + lane index
+    # Derived in `make_layout` so that poses and projections need no trig of route constants.
+    ux0: jnp.ndarray  # cos h0
+    uy0: jnp.ndarray  # sin h0
+    x1: jnp.ndarray  # end of the entry straight (start of the middle piece) [m]
+    y1: jnp.ndarray
+    cx: jnp.ndarray  # arc centre [m] (= (x1, y1) on straight routes)
+    cy: jnp.ndarray
+    x2: jnp.ndarray  # start of the exit straight [m]
+    y2: jnp.ndarray
+    h2: jnp.ndarray  # exit heading [rad]
+    ux2: jnp.ndarray  # cos h2
+    uy2: jnp.ndarray  # sin h2
 
     @property
     def length(self):
@@ -105,17 +117,33 @@ def make_layout(lane_width, arm_length, stop_line_gap=1.0) -> Layout:
     exit_arm = jnp.where(kinds <= 1, (arms + 2) % 4,
                          jnp.where(kinds == 2, (arms + 3) % 4, (arms + 1) % 4))
     exit_lane = 2 * exit_arm + jnp.tile(lane_idx, NUM_ARMS)
+    h0 = wrap_angle(jnp.pi / 2 + rot)
+    turn_all = jnp.tile(turn, NUM_ARMS)
+    radius_all = jnp.tile(radius, NUM_ARMS)
+    len_mid = jnp.tile(mid, NUM_ARMS)
+    len_entry = jnp.full(NUM_ROUTES, 1.0) * straight
+    ux0, uy0 = jnp.cos(h0), jnp.sin(h0)
+    x1, y1 = x0 + ux0 * len_entry, y0 + uy0 * len_entry
+    # Arc centre: p1 + turn * R * n(h0), n(h) = (-sin h, cos h); the arc ends a quarter turn on.
+    cx = x1 - turn_all * radius_all * uy0
+    cy = y1 + turn_all * radius_all * ux0
+    h2 = wrap_angle(h0 + turn_all * jnp.pi / 2)
+    ux2, uy2 = jnp.cos(h2), jnp.sin(h2)
+    is_turn = turn_all != 0
+    x2 = jnp.where(is_turn, cx - turn_all * radius_all * (-uy2), x1 + ux0 * len_mid)
+    y2 = jnp.where(is_turn, cy - turn_all * radius_all * ux2, y1 + uy0 * len_mid)
     routes = Routes(
         x0=x0,
         y0=y0,
-        h0=wrap_angle(jnp.pi / 2 + rot),
-        len_entry=jnp.full(NUM_ROUTES, 1.0) * straight,
-        len_mid=jnp.tile(mid, NUM_ARMS),
+        h0=h0,
+        len_entry=len_entry,
+        len_mid=len_mid,
         len_exit=jnp.full(NUM_ROUTES, 1.0) * straight,
-        turn=jnp.tile(turn, NUM_ARMS),
-        radius=jnp.tile(radius, NUM_ARMS),
+        turn=turn_all,
+        radius=radius_all,
         entry_lane=entry_lane.astype(jnp.int32),
         exit_lane=exit_lane.astype(jnp.int32),
+        ux0=ux0, uy0=uy0, x1=x1, y1=y1, cx=cx, cy=cy, x2=x2, y2=y2, h2=h2, ux2=ux2, uy2=uy2,
     )
     return Layout(
         lane_width=w,
@@ -129,10 +157,6 @@ def make_layout(lane_width, arm_length, stop_line_gap=1.0) -> Layout:
 def jax_tree_take(routes: Routes, rid):
     """Select route parameters for route ids `rid` (any shape)."""
     return jax.tree_util.tree_map(lambda a: a[rid], routes)
-
-
-def _unit(h):
-    return jnp.cos(h), jnp.sin(h)
 
 
 def pose_on_route(routes: Routes, rid, s):
@@ -152,27 +176,21 @@ def pose_on_route(routes: Routes, rid, s):
 
 
 def _pose(r: Routes, s):
-    ux0, uy0 = _unit(r.h0)
-    s1 = jnp.minimum(s, r.len_entry)
-    x1 = r.x0 + ux0 * r.len_entry
-    y1 = r.y0 + uy0 * r.len_entry
-    sm = jnp.clip(s - r.len_entry, 0.0, r.len_mid)
+    # Middle piece: the arc turns the radius vector (p1 - c) by dphi; straight routes have
+    # turn = 0 and move along the entry direction instead.
     is_turn = r.turn != 0
-    safe_r = jnp.where(is_turn, r.radius, 1.0)
-    dphi = jnp.where(is_turn, r.turn * sm / safe_r, 0.0)
-    hm = r.h0 + dphi
-    # Arc: p = p1 + turn * R * (n(h0) - n(h)), n(h) = (-sin h, cos h).
-    ax = x1 + r.turn * safe_r * (-jnp.sin(r.h0) + jnp.sin(hm))
-    ay = y1 + r.turn * safe_r * (jnp.cos(r.h0) - jnp.cos(hm))
-    mx = jnp.where(is_turn, ax, x1 + ux0 * sm)
-    my = jnp.where(is_turn, ay, y1 + uy0 * sm)
+    sm = jnp.clip(s - r.len_entry, 0.0, r.len_mid)
+    dphi = r.turn * sm / r.radius
+    c, sn = jnp.cos(dphi), jnp.sin(dphi)
+    rx, ry = r.x1 - r.cx, r.y1 - r.cy
+    mx = jnp.where(is_turn, r.cx + c * rx - sn * ry, r.x1 + r.ux0 * sm)
+    my = jnp.where(is_turn, r.cy + sn * rx + c * ry, r.y1 + r.uy0 * sm)
     se = s - r.len_entry - r.len_mid
-    ux2, uy2 = _unit(hm)
     in_entry = s < r.len_entry
     in_exit = se > 0
-    x = jnp.where(in_entry, r.x0 + ux0 * s1, jnp.where(in_exit, mx + ux2 * se, mx))
-    y = jnp.where(in_entry, r.y0 + uy0 * s1, jnp.where(in_exit, my + uy2 * se, my))
-    heading = wrap_angle(jnp.where(in_entry, r.h0, hm))
+    x = jnp.where(in_entry, r.x0 + r.ux0 * s, jnp.where(in_exit, r.x2 + r.ux2 * se, mx))
+    y = jnp.where(in_entry, r.y0 + r.uy0 * s, jnp.where(in_exit, r.y2 + r.uy2 * se, my))
+    heading = jnp.where(in_entry, r.h0, jnp.where(in_exit, r.h2, wrap_angle(r.h0 + dphi)))
     return x, y, heading
 
 
@@ -192,8 +210,7 @@ def project_to_route(routes: Routes, rid, px, py):
     return _project(r, px, py)
 
 
-def _project_line(x0, y0, h, px, py):
-    ux, uy = _unit(h)
+def _project_line(x0, y0, ux, uy, px, py):
     dx, dy = px - x0, py - y0
     along = dx * ux + dy * uy
     lat = -dx * uy + dy * ux
@@ -201,40 +218,35 @@ def _project_line(x0, y0, h, px, py):
 
 
 def _project(r: Routes, px, py):
-    # Entry straight.
-    a1, l1 = _project_line(r.x0, r.y0, r.h0, px, py)
-    x1, y1, _ = _pose(r, r.len_entry)
-    h2 = r.h0 + r.turn * jnp.pi / 2
-    x2, y2, _ = _pose(r, r.len_entry + r.len_mid)
-    a3, l3 = _project_line(x2, y2, h2, px, py)
+    # Entry and exit straights (unclipped lines).
+    a1, l1 = _project_line(r.x0, r.y0, r.ux0, r.uy0, px, py)
+    a3, l3 = _project_line(r.x2, r.y2, r.ux2, r.uy2, px, py)
+    # Middle piece. Arc: angle travelled from the radius vector (p1 - c) to (p - c).
     is_turn = r.turn != 0
-    safe_r = jnp.where(is_turn, r.radius, 1.0)
-    # Arc centre: p1 + turn * R * n(h0).
-    cx = x1 + r.turn * safe_r * (-jnp.sin(r.h0))
-    cy = y1 + r.turn * safe_r * jnp.cos(r.h0)
-    rho = jnp.hypot(px - cx, py - cy)
-    ang = jnp.arctan2(py - cy, px - cx)
-    ang0 = jnp.arctan2(y1 - cy, x1 - cx)
-    progress = wrap_angle(r.turn * (ang - ang0))  # in [-pi, pi)
-    progress = jnp.clip(progress, 0.0, jnp.pi / 2)
-    a2_turn = progress * safe_r
-    l2_turn = r.turn * (safe_r - rho)
-    # Middle straight (straight routes): project on the entry line.
-    a2 = jnp.where(is_turn, a2_turn, a1 - r.len_entry)
-    l2 = jnp.where(is_turn, l2_turn, l1)
-    # Distance to each clipped piece.
-    ex, ey, _ = _pose(r, r.len_entry + jnp.clip(a2, 0.0, r.len_mid))
-    d2 = jnp.hypot(px - ex, py - ey)
-    d1 = jnp.where(a1 <= r.len_entry, jnp.abs(l1), jnp.hypot(px - x1, py - y1))
-    d3 = jnp.where(a3 >= 0.0, jnp.abs(l3), jnp.hypot(px - x2, py - y2))
-    s1 = jnp.minimum(a1, r.len_entry)
-    s2 = r.len_entry + jnp.clip(a2, 0.0, r.len_mid)
-    s3 = r.len_entry + r.len_mid + jnp.maximum(a3, 0.0)
+    rx, ry = r.x1 - r.cx, r.y1 - r.cy
+    vx, vy = px - r.cx, py - r.cy
+    rho = jnp.sqrt(vx * vx + vy * vy)
+    progress = r.turn * jnp.arctan2(rx * vy - ry * vx, rx * vx + ry * vy)
+    on_arc = (progress >= 0.0) & (progress <= jnp.pi / 2)
+    a2 = jnp.where(is_turn, progress * r.radius, a1 - r.len_entry)
+    a2c = jnp.clip(a2, 0.0, r.len_mid)
+    l2 = jnp.where(is_turn, r.turn * (r.radius - rho), l1)
+    # Squared distances to the three clipped pieces (an off-arc point is nearest to an end
+    # point, which the straights already cover).
+    to1 = (px - r.x1) ** 2 + (py - r.y1) ** 2
+    to2 = (px - r.x2) ** 2 + (py - r.y2) ** 2
+    d1 = jnp.where(a1 <= r.len_entry, l1 * l1, to1)
+    d3 = jnp.where(a3 >= 0.0, l3 * l3, to2)
+    d2 = jnp.where(is_turn, jnp.where(on_arc, l2 * l2, jnp.minimum(to1, to2)),
+                   l1 * l1 + (a2 - a2c) ** 2)
     best1 = (d1 <= d2) & (d1 <= d3)
     best3 = (~best1) & (d3 < d2)
-    s = jnp.where(best1, s1, jnp.where(best3, s3, s2))
+    s = jnp.where(best1, jnp.minimum(a1, r.len_entry),
+                  jnp.where(best3, r.len_entry + r.len_mid + jnp.maximum(a3, 0.0),
+                            r.len_entry + a2c))
     lat = jnp.where(best1, l1, jnp.where(best3, l3, l2))
-    _, _, heading = _pose(r, s)
+    h_mid = wrap_angle(r.h0 + r.turn * a2c / r.radius)
+    heading = jnp.where(best1, r.h0, jnp.where(best3, r.h2, h_mid))
     return s, lat, heading
 
 
