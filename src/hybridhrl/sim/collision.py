@@ -20,28 +20,30 @@ def box_corners(x, y, heading, length, width):
     return jnp.stack([cx, cy], axis=-1)
 
 
-def _half_extent_on(axis_c, axis_s, heading, length, width):
-    """Half extent of a box of `heading` projected on the unit axis (axis_c, axis_s)."""
-    c, s = jnp.cos(heading), jnp.sin(heading)
-    along = jnp.abs(c * axis_c + s * axis_s)
-    across = jnp.abs(-s * axis_c + c * axis_s)
-    return 0.5 * length * along + 0.5 * width * across
-
-
 def boxes_overlap(x1, y1, h1, l1, w1, x2, y2, h2, l2, w2):
     """True where two oriented boxes overlap (strictly; touching boxes do not collide).
 
-    All arguments broadcast together; the result has their broadcast shape. Uses the four
-    face normals of the two rectangles as candidate separating axes, in closed form
-    (projected half extents), so no corners are materialized.
+    All arguments broadcast together; the result has their broadcast shape. Separating-axis
+    test on the four face normals of the two rectangles, in closed form: on box 1's axes box 1
+    reaches its half length / width and box 2 reaches l2/2 |cos d| + w2/2 |sin d| (d = h2 - h1),
+    and vice versa, so only the two headings' sines and cosines are needed.
     """
     dx, dy = x2 - x1, y2 - y1
-    separated = jnp.zeros(jnp.broadcast_shapes(jnp.shape(dx), jnp.shape(h2), jnp.shape(h1)), bool)
-    for h in (h1, h1 + jnp.pi / 2, h2, h2 + jnp.pi / 2):
-        ac, as_ = jnp.cos(h), jnp.sin(h)
-        dist = jnp.abs(dx * ac + dy * as_)
-        reach = _half_extent_on(ac, as_, h1, l1, w1) + _half_extent_on(ac, as_, h2, l2, w2)
-        separated = separated | (dist >= reach - TOUCH_TOLERANCE)
+    c1, s1 = jnp.cos(h1), jnp.sin(h1)
+    c2, s2 = jnp.cos(h2), jnp.sin(h2)
+    cos_d = jnp.abs(c1 * c2 + s1 * s2)
+    sin_d = jnp.abs(c1 * s2 - s1 * c2)
+    hl1, hw1, hl2, hw2 = 0.5 * l1, 0.5 * w1, 0.5 * l2, 0.5 * w2
+    # (distance of the centres along the axis, sum of the half extents) for each axis.
+    axes = (
+        (dx * c1 + dy * s1, hl1 + hl2 * cos_d + hw2 * sin_d),
+        (-dx * s1 + dy * c1, hw1 + hl2 * sin_d + hw2 * cos_d),
+        (dx * c2 + dy * s2, hl2 + hl1 * cos_d + hw1 * sin_d),
+        (-dx * s2 + dy * c2, hw2 + hl1 * sin_d + hw1 * cos_d),
+    )
+    separated = False
+    for dist, reach in axes:
+        separated = separated | (jnp.abs(dist) >= reach - TOUCH_TOLERANCE)
     return ~separated
 
 
