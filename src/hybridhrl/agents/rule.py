@@ -40,12 +40,17 @@ LC_DONE_HEADING = 0.1  # [rad] ... and with this heading error
 
 
 class RuleThresholds(eqx.Module):
-    """Numeric thresholds of the rule (tuned by `hybridhrl.evaluate.tune`)."""
+    """Numeric thresholds of the rule.
 
-    lt_time_gap: float = 3.0  # left turn: smallest accepted |arrival-time difference| [s]
-    gs_gap_ahead: float = 10.0  # go straight: smallest gap to the adjacent leader [m]
-    gs_gap_behind: float = 10.0  # go straight: smallest gap to the adjacent follower [m]
-    gs_behind_time: float = 1.0  # go straight: extra gap per m/s of follower closing speed [s]
+    The defaults are the tuned values of `configs/rule_left_turn.json` (lt_*) and
+    `configs/rule_go_straight.json` (gs_*), grid-searched for the mean return on the tuning
+    seeds by `python -m hybridhrl.evaluate.tune` at the calibrated densities.
+    """
+
+    lt_time_gap: float = 1.3  # left turn: smallest accepted |arrival-time difference| [s]
+    gs_gap_ahead: float = 1.0  # go straight: smallest gap to the adjacent leader [m]
+    gs_gap_behind: float = 1.0  # go straight: smallest gap to the adjacent follower [m]
+    gs_behind_time: float = 0.0  # go straight: extra gap per m/s of follower closing speed [s]
     gs_blocked_distance: float = 40.0  # go straight: a slow leader this close blocks [m]
     gs_blocked_speed: float = 1.0  # go straight: a leader slower than this blocks [m/s]
 

@@ -94,9 +94,16 @@ class EnvParams(eqx.Module):
         check_range(o, "goal_heading_tol", self.goal_heading_tol, 0.0, 3.1416, low_open=True)
 
 
+# Density calibration (hybridhrl.evaluate.sweep, thresholds re-tuned per density on the tuning
+# seeds): the tuned rule baseline lands near the paper's success rates (left turn ~52 %, go
+# straight ~80 %). `entry_gap_mean` is tied to the density (1000 / density - vehicle length,
+# at least entry_gap_min + 1 m) so that re-entering traffic keeps the initial density; with 12
+# vehicle slots the sustained flow saturates near 50 veh/km/lane, so above that the density
+# acts through the initial scene (see the sweep in the report).
 _SCENARIO_DEFAULTS = {
-    "left_turn": {},
-    "go_straight": {"ego_distance_min": 10.0, "ego_distance_max": 40.0, "ego_speed_max": 6.0},
+    "left_turn": {"density": 85.0, "min_spacing": 8.0, "entry_gap_mean": 11.0},
+    "go_straight": {"ego_distance_min": 10.0, "ego_distance_max": 40.0, "ego_speed_max": 6.0,
+                    "density": 50.0, "entry_gap_mean": 15.5},
 }
 
 
