@@ -20,7 +20,6 @@ def make_rollout(env, params, batch: int, steps: int):
     """
     auto = AutoReset(env)
     v_reset = jax.vmap(auto.reset, in_axes=(0, None))
-    v_step = jax.vmap(auto.step, in_axes=(0, 0, 0, None))
 
     def run(key):
         key_reset, key_run = jax.random.split(key)
@@ -30,7 +29,8 @@ def make_rollout(env, params, batch: int, steps: int):
             state, key, acc = carry
             key, key_act, key_env = jax.random.split(key, 3)
             action = jax.random.uniform(key_act, (batch, 2), minval=-1.0, maxval=1.0)
-            obs, state, reward, _, _, _ = v_step(
+            # Same results as jax.vmap(auto.step); resets only the envs that ended.
+            obs, state, reward, _, _, _ = auto.step_batch(
                 jax.random.split(key_env, batch), state, action, params)
             return (state, key, acc + reward.sum() + obs.sum()), None
 

@@ -311,3 +311,46 @@ def test_long_random_rollouts_stay_finite_and_on_routes(scenario):
     episodes = bad.pop("episodes")
     assert bad == dict.fromkeys(bad, 0), bad
     assert episodes > batch // 10, "random actions end episodes (auto-reset exercised)"
+
+
+@pytest.mark.parametrize("params_batched", [False, True])
+def test_step_batch_equals_vmapped_auto_reset(params_batched):
+    """The compacted reset gives exactly the results of vmap(AutoReset.step)."""
+    env = IntersectionEnv("left_turn")
+    auto = AutoReset(env)
+    batch, steps = 64, 24
+    base = replace_params(env.default_params, max_steps=7)
+    if params_batched:
+        params = stack_params([replace_params(base, max_steps=5 + i % 4) for i in range(batch)])
+        p_axis = 0
+    else:
+        params, p_axis = base, None
+    keys0 = jax.random.split(jax.random.PRNGKey(0), batch)
+    _, state0 = jax.vmap(auto.reset, in_axes=(0, p_axis))(keys0, params)
+    v_step = jax.vmap(auto.step, in_axes=(0, 0, 0, p_axis))
+
+    def run(use_batch):
+        def body(state, k):
+            k_act, k_env = jax.random.split(k)
+            act = jax.random.uniform(k_act, (batch, 2), minval=-1.0, maxval=1.0)
+            keys = jax.random.split(k_env, batch)
+            if use_batch:
+                out = auto.step_batch(keys, state, act, params, params_batched=params_batched,
+                                      max_resets=3)
+            else:
+                out = v_step(keys, state, act, params)
+            obs, state, reward, term, trunc, info = out
+            return state, (obs, reward, term | trunc, info["final_obs"], state.ego.x,
+                           state.vehicles.s)
+
+        return jax.lax.scan(body, state0, jax.random.split(jax.random.PRNGKey(1), steps))[1]
+
+    ref, fast = jax.jit(lambda: run(False))(), jax.jit(lambda: run(True))()
+    done = np.asarray(ref[2])
+    per_step = done.sum(axis=1)
+    assert per_step.max() > 3, "the full-reset branch ran"
+    assert np.any((per_step > 0) & (per_step <= 3)), "the compacted branch ran"
+    np.testing.assert_array_equal(done, np.asarray(fast[2]))
+    # Same keys, same scenes; floats may differ in the last bit (differently fused code).
+    for a, b in zip(ref, fast, strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)
