@@ -32,6 +32,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("hybridhrl.commands.bench", "measure simulator throughput (env steps/s)"),
     "evaluate": ("hybridhrl.commands.evaluate",
                  "evaluate a policy on the fixed test cases (the paper's table)"),
+    "train": ("hybridhrl.commands.train",
+              "train an agent (hybrid2, hybrid3, ddqn, hybrid2-noheur), many seeds at once"),
 }
 
 

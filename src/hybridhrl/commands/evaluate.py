@@ -45,6 +45,10 @@ def run(args) -> int:
     episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
     seed = EVAL_SEED if args.seed is None else args.seed
     scenarios = scenarios_of(args.scenario)
+    if args.scenario == "both" and str(args.policy).endswith(".ckpt"):
+        from hybridhrl.train.checkpoint import read_header  # a checkpoint knows its scenario
+
+        scenarios = [read_header(args.policy)["scenario"]]
     policies = {s: load_policy(args.policy, s) for s in scenarios}  # fails early on a bad name
     docs = []
     for scenario in scenarios:

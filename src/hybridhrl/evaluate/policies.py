@@ -9,6 +9,7 @@ checkpoints). `hybridhrl render --policy` resolves names through
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 
@@ -21,6 +22,24 @@ def _rule(scenario: str):
 
 
 POLICY_FACTORIES: dict[str, Callable] = {"rule": _rule}
+
+
+def _checkpoint(path: str, scenario: str):
+    """A trained agent from `hybridhrl train` output: a .ckpt file or its --out folder
+    (policy.ckpt inside); `PATH.ckpt` loads training seed 0."""
+    from hybridhrl.train.driver import load_policy_checkpoint
+
+    p = Path(path)
+    if p.is_dir():
+        p = p / "policy.ckpt"
+    policy, header = load_policy_checkpoint(p)
+    if header["scenario"] != scenario:
+        raise ValueError(f"checkpoint {str(p)!r} was trained on {header['scenario']!r}; "
+                         f"evaluate it with --scenario {header['scenario'].replace('_', '-')}")
+    if header["config"].get("observation", "paper") != "paper":
+        raise ValueError(f"checkpoint {str(p)!r} uses the {header['config']['observation']!r} "
+                         "observation; the evaluation harness feeds the paper observation")
+    return policy
 
 
 def policy_names() -> list[str]:
@@ -38,4 +57,6 @@ def load_policy(name_or_path: str, scenario: str):
                          f"{sorted(s.replace('_', '-') for s in SCENARIO_NAMES)}")
     if name_or_path in POLICY_FACTORIES:
         return POLICY_FACTORIES[name_or_path](name)
+    if str(name_or_path).endswith(".ckpt") or Path(str(name_or_path)).is_dir():
+        return _checkpoint(str(name_or_path), name)
     raise ValueError(f"unknown policy {name_or_path!r}; choose one of {policy_names()}")

@@ -136,6 +136,7 @@ def final_evaluation(trainer: Trainer, nets, out_dir: Path, num_cases: int = NUM
         policy = trainer.policy(one)
         res = _harness_evaluate(trainer, policy, num_cases)
         res["train_seed"] = s
+        res.pop("records", None)
         ckpt.atomic_write_text(out_dir / f"eval_seed{s}.json", json.dumps(res, indent=2))
         results.append(res)
     ckpt.atomic_write_text(out_dir / "eval.json", json.dumps(results[0], indent=2))
@@ -143,15 +144,12 @@ def final_evaluation(trainer: Trainer, nets, out_dir: Path, num_cases: int = NUM
 
 
 def _harness_evaluate(trainer, policy, num_cases):
-    """The evaluation harness's metrics for `policy` on its fixed test cases."""
-    from hybridhrl.evaluate import metrics, rollout  # noqa: PLC0415
-    from hybridhrl.evaluate.seeds import EVAL_SEED  # noqa: PLC0415
+    """The evaluation harness's result document for `policy` on its fixed test cases."""
+    from hybridhrl.evaluate.harness import evaluate_policy  # noqa: PLC0415
 
-    rec, _ = rollout.rollout(trainer.env, policy, trainer.env_params,
-                             rollout.case_keys(EVAL_SEED, num_cases), chunk=250)
-    return {"policy": trainer.config.agent, "scenario": trainer.config.scenario,
-            "num_cases": num_cases, "eval_seed": EVAL_SEED,
-            "metrics": metrics.summarize(rec, float(trainer.env_params.dt))}
+    return evaluate_policy(trainer.config.scenario, policy, policy_name=trainer.config.agent,
+                           episodes=num_cases, params=trainer.env_params, env=trainer.env,
+                           chunk=min(250, num_cases))
 
 
 # ---------------------------------------------------------------------------- main loop

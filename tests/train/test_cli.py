@@ -1,0 +1,52 @@
+"""`hybridhrl train`: bad input exits 2 with one line; a tiny run leaves its files."""
+
+from __future__ import annotations
+
+import json
+
+from hybridhrl.commands import train as train_cmd
+
+
+def test_bad_agent_and_preset_exit_2(capsys):
+    assert train_cmd.main(["--agent", "ppo"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "agent" in err[0]
+    assert train_cmd.main(["--preset", "enormous"]) == 2
+    assert train_cmd.main(["--preset", "smoke", "--set", "num_envs=-1"]) == 2
+    assert "num_envs" in capsys.readouterr().err
+
+
+def test_parse_overrides():
+    over = train_cmd.parse_overrides(["num_envs=4", "exploration.eta=0.9", "agent=ddqn",
+                                      "network.hidden=[8,8]"])
+    assert over == {"num_envs": 4, "exploration": {"eta": 0.9}, "agent": "ddqn",
+                    "network": {"hidden": [8, 8]}}
+
+
+def test_tiny_run_leaves_checkpoint_curves_and_eval(tmp_path, tiny, capsys):
+    out = tmp_path / "run"
+    sets = ["num_envs=2", "total_steps=12", "chunk_steps=4", "replay_capacity=64",
+            "batch_size=8", "warmup_steps=2", "target_period=3", "num_seeds=2",
+            "network.hidden=[8]", "exploration.period_episodes=1"]
+    args = ["--preset", "smoke", "--scenario", "go_straight", "--agent", "hybrid2",
+            "--out", str(out), "--no-progress", "--seed", "0"]
+    for s in sets:
+        args += ["--set", s]
+    assert train_cmd.main(args) == 0
+    for name in ("state.ckpt", "policy.ckpt", "curves.csv", "eval.json", "eval_seed1.json",
+                 "summary.json"):
+        assert (out / name).is_file(), name
+    doc = json.loads((out / "eval.json").read_text())
+    assert doc["episodes"] == 500 and set(doc["metrics"]) >= {"success", "collision"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["final_eval"]["success"]["per_seed"].__len__() == 2
+    assert "trained hybrid2 on go_straight" in capsys.readouterr().out
+    # The evaluation harness loads the checkpoint as a policy.
+    from hybridhrl.evaluate.policies import load_policy
+
+    pol = load_policy(str(out / "policy.ckpt"), "go_straight")
+    assert pol.spec.architecture == "hybrid2"
+    import pytest
+
+    with pytest.raises(ValueError, match="trained on 'go_straight'"):
+        load_policy(str(out / "policy.ckpt"), "left_turn")

@@ -1,0 +1,38 @@
+"""Config validation and the named presets."""
+
+from __future__ import annotations
+
+import pytest
+
+from hybridhrl.train.config import PRESETS, TrainConfig, from_dict, load_preset
+
+
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("scenario", ["left_turn", "go-straight"])
+def test_presets_load_for_every_agent(name, scenario):
+    for agent in ("hybrid2", "hybrid3", "ddqn", "hybrid2-noheur"):
+        c = load_preset(name, scenario, agent)
+        assert c.agent == agent and c.scenario == scenario.replace("-", "_")
+        assert from_dict(c.to_dict()) == c  # JSON round trip (checkpoint headers)
+
+
+def test_bad_values_name_the_field():
+    with pytest.raises(ValueError, match="TrainConfig.agent"):
+        TrainConfig(agent="ppo")
+    with pytest.raises(ValueError, match="TrainConfig.num_envs"):
+        TrainConfig(num_envs=0)
+    with pytest.raises(ValueError, match="ExplorationConfig.reading"):
+        TrainConfig(exploration={"reading": "paper_maybe"})
+    with pytest.raises(ValueError, match="ExplorationConfig.eta"):
+        TrainConfig(exploration={"eta": 1.5})
+    with pytest.raises(ValueError, match="no field 'lr'"):
+        from_dict({"lr": 0.1})
+    with pytest.raises(ValueError, match="preset"):
+        load_preset("huge")
+
+
+def test_overrides_merge_nested():
+    c = load_preset("smoke", "left_turn", "hybrid2", exploration={"eta": 0.9}, num_envs=3)
+    assert c.exploration.eta == 0.9 and c.num_envs == 3
+    assert c.exploration.period_episodes == load_preset("smoke").exploration.period_episodes
+    assert hash(c) == hash(from_dict(c.to_dict()))
