@@ -148,7 +148,8 @@ def option_caption(scenario: str) -> Callable:
 
     def caption(t, out, info):
         action = jax.device_get(getattr(out, "action", out))
-        text = f"throttle {float(action[0]):+.2f}   steer {float(action[1]):+.2f}"
+        throttle, steer = (round(float(a), 2) + 0.0 for a in action[:2])  # no "-0.00"
+        text = f"throttle {throttle:+.2f}   steer {steer:+.2f}"
         option = getattr(out, "option", None)
         if option is not None and 0 <= int(option) < len(names):
             text = f"{names[int(option)]}   {text}"

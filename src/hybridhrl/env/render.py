@@ -357,8 +357,8 @@ def rollout_frames(env, params, key, policy_fn: PolicyFn, max_steps: int, *,
 
 
 def _default_caption(action) -> str:
-    a = np.asarray(action)
-    return f"throttle {a[0]:+.2f}   steer {a[1]:+.2f}"
+    throttle, steer = (round(float(a), 2) + 0.0 for a in np.asarray(action)[:2])  # no "-0.00"
+    return f"throttle {throttle:+.2f}   steer {steer:+.2f}"
 
 
 def _palette_image(frames: Sequence[np.ndarray]):
