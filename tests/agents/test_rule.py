@@ -96,8 +96,8 @@ def test_go_straight_follows_when_the_adjacent_lane_is_full():
     assert int(rule_option("go_straight", state, params)) == CONSERVATIVE
     rec = _roll("go_straight", state, params, 150)
     assert not rec["collision"].any() and not rec["off_road"].any()
-    assert np.all(rec["option"][:20] == CONSERVATIVE)
-    assert np.all(np.abs(rec["x"][:20] - 5.25) < 0.1)  # stayed in its lane meanwhile
+    assert np.all(rec["option"][:10] == CONSERVATIVE)  # until the platoon opens a slot
+    assert np.all(np.abs(rec["x"][:10] - 5.25) < 0.1)  # stayed in its lane meanwhile
 
 
 def test_go_straight_follows_on_a_free_lane():

@@ -30,11 +30,16 @@ def _np(rec):
 def test_same_seed_same_records_and_other_seed_differs(setup):
     env, params, policy = setup
     a, _ = rollout(env, policy, params, case_keys(EVAL_SEED, 6))
+    a2, _ = rollout(env, policy, params, case_keys(EVAL_SEED, 6))
     b, tr = rollout(env, policy, params, case_keys(EVAL_SEED, 6), trajectory=True, chunk=4)
     c, _ = rollout(env, policy, params, case_keys(EVAL_SEED + 1, 6))
-    ra, rb, rc = _np(a), _np(b), _np(c)
+    ra, ra2, rb, rc = _np(a), _np(a2), _np(b), _np(c)
     for k in ra:
-        np.testing.assert_array_equal(ra[k], rb[k], err_msg=k)
+        np.testing.assert_array_equal(ra[k], ra2[k], err_msg=k)  # bit for bit
+        # Another batch shape may reorder float sums (an ulp); the outcomes are the same.
+        np.testing.assert_allclose(ra[k], rb[k], rtol=1e-5, atol=1e-4, err_msg=k)
+    np.testing.assert_array_equal(ra["outcome"], rb["outcome"])
+    np.testing.assert_array_equal(ra["steps"], rb["steps"])
     assert not np.array_equal(ra["ret"], rc["ret"])
     # Frozen after the end: the trace stops moving once the episode is over.
     alive = np.asarray(tr.alive)
