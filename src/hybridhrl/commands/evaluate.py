@@ -37,11 +37,12 @@ def run(args) -> int:
 
     from tqdm.auto import tqdm
 
-    from hybridhrl.evaluate.harness import evaluate_policy, write_result
+    from hybridhrl.evaluate.harness import enable_compilation_cache, evaluate_policy, write_result
     from hybridhrl.evaluate.policies import load_policy
     from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
     from hybridhrl.evaluate.tables import format_table, with_paper
 
+    enable_compilation_cache()
     episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
     seed = EVAL_SEED if args.seed is None else args.seed
     scenarios = scenarios_of(args.scenario)

@@ -23,6 +23,24 @@ from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 from hybridhrl.scenarios.base import canonical_name
 
 RESULT_VERSION = 1
+CACHE_ENV = "HYBRIDHRL_JAX_CACHE"  # a folder, or "0" to switch the compilation cache off
+
+
+def enable_compilation_cache() -> str | None:
+    """Turn on JAX's persistent compilation cache (a repeated `hybridhrl evaluate` then skips
+    most of its compile time). Folder: $HYBRIDHRL_JAX_CACHE or ~/.cache/hybridhrl/jax."""
+    where = os.environ.get(CACHE_ENV)
+    if where == "0":
+        return None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    where = where or os.path.join(base, "hybridhrl", "jax")
+    try:
+        os.makedirs(where, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", where)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    except (OSError, AttributeError, ValueError):
+        return None
+    return where
 
 
 def records_dict(rec) -> dict:
