@@ -7,8 +7,9 @@ Double DQN updates. A chunk is `chunk_steps` iterations in one `lax.scan`; seeds
 progress, logs, evaluation and checkpoints.
 
 Targets (per network, each with its own reward, paper eq. 3-4):
-  behavior    Y^b = sum of the option's N step rewards r^b (discounted) + gamma^N (1 - term)
-                    Q^b'(s', argmax Q^b(s'))
+  behavior    Y^b = sum of the option's N step rewards r^b + gamma (1 - term)
+                    Q^b'(s', argmax Q^b(s'))   (eq. 4: undiscounted inside the option, one
+                    gamma per behavior decision; s' is the state where the option ended)
   throttle    Y^t = r^t + gamma (1 - term) Q^t'(s', b', argmax Q^t(s', b')), with b' the
                     online greedy option at s' (likewise steering; three-layer trajectory
                     with r^p)
@@ -71,8 +72,8 @@ class Slots(eqx.Module):
     ep_layers: jnp.ndarray  # (B, 4) behavior, throttle, steering, trajectory rewards summed
     ep_len: jnp.ndarray  # (B,) int32
     b_obs: jnp.ndarray  # (B, D) state where the held option started
-    b_acc: jnp.ndarray  # (B,) discounted behavior reward accumulated since then
-    b_disc: jnp.ndarray  # (B,) gamma ** steps since then
+    b_acc: jnp.ndarray  # (B,) behavior reward summed since then (eq. 4)
+    b_disc: jnp.ndarray  # (B,) bootstrap discount of the option's target (gamma)
 
 
 class TrainState(eqx.Module):
@@ -255,8 +256,9 @@ class Trainer:
         b_obs = jnp.where(new[:, None], slots.obs, slots.b_obs)
         b_acc = jnp.where(new, 0.0, slots.b_acc)
         b_disc = jnp.where(new, 1.0, slots.b_disc)
-        b_acc = b_acc + b_disc * hr["behavior"]
-        b_disc = b_disc * c.gamma
+        # Paper eq. 4: the option's N rewards summed undiscounted, one gamma per decision.
+        b_acc = b_acc + hr["behavior"]
+        b_disc = jnp.full_like(b_disc, c.gamma)
         option_ends = (left <= 0) | done
         k = c.reward_scale
         transition = {
