@@ -56,7 +56,8 @@ def layout_of(env_params) -> Layout:
     return make_layout(env_params.lane_width, env_params.arm_length, env_params.stop_line_gap)
 
 
-def _name(scenario_name: str) -> str:
+def check_scenario(scenario_name: str) -> str:
+    """Canonical scenario name ('left_turn' / 'go_straight'); ValueError otherwise."""
     name = canonical_name(scenario_name)
     if name not in OPTION_NAMES:
         raise ValueError(f"scenario = {scenario_name!r} is not allowed; choose one of "
@@ -159,7 +160,7 @@ def straight_speed(option, layout: Layout, env_state, env_params):
 # ---------------------------------------------------------------------------- public API
 def reference_path_point(scenario_name: str, option, env_state, env_params, lookahead):
     """Point (x, y, heading) on the option's reference path `lookahead` m ahead of the ego."""
-    name = _name(scenario_name)
+    name = check_scenario(scenario_name)
     layout = layout_of(env_params)
     ego = env_state.ego
     if name == "left_turn":
@@ -174,7 +175,7 @@ def reference_path_point(scenario_name: str, option, env_state, env_params, look
 
 def option_target_speed(scenario_name: str, option, env_state, env_params):
     """Target speed [m/s] of the option's speed profile at the current state."""
-    name = _name(scenario_name)
+    name = check_scenario(scenario_name)
     layout = layout_of(env_params)
     ego = env_state.ego
     option = jnp.asarray(option, jnp.int32)

@@ -31,6 +31,7 @@ from hybridhrl.agents.pid import ControllerParams, lookahead_distance, track_way
 from hybridhrl.scenarios import go_straight as gs
 from hybridhrl.scenarios import left_turn as lt
 from hybridhrl.scenarios.base import canonical_name
+from hybridhrl.sim.layout import ROUTES_PER_ARM, STRAIGHT_OUTER
 from hybridhrl.sim.vehicles import vehicle_poses
 
 ARRIVAL_ACCEL = 2.0  # [m/s^2] ego acceleration assumed when predicting its arrival time
@@ -81,7 +82,7 @@ def left_turn_conflicts(env_state, env_params):
     layout = options.layout_of(env_params)
     ego, veh = env_state.ego, env_state.vehicles
     dist, crosses = lt.conflict_distance(layout, veh)
-    lane = jnp.where(veh.route % 4 == 1, 1, 0)  # STRAIGHT_OUTER = 1
+    lane = jnp.where(veh.route % ROUTES_PER_ARM == STRAIGHT_OUTER, 1, 0)
     car_front = dist - 0.5 * veh.length
     car_cleared = dist < -(0.5 * veh.length + lt.CLEARED_MARGIN)
     t_car = jnp.where(car_front > 0.0, car_front / jnp.maximum(veh.speed, MIN_SPEED), 0.0)
@@ -139,7 +140,7 @@ def rule_option(scenario_name: str, env_state, env_params,
     thresholds = RuleThresholds() if thresholds is None else thresholds
     if canonical_name(scenario_name) == "left_turn":
         return left_turn_option(env_state, env_params, thresholds)
-    options._name(scenario_name)
+    options.check_scenario(scenario_name)
     return go_straight_option(env_state, env_params, thresholds)
 
 
@@ -177,7 +178,7 @@ class RulePolicy(eqx.Module):
 
     def __init__(self, scenario_name: str, thresholds: RuleThresholds | None = None,
                  ctrl: ControllerParams | None = None, name: str = "rule"):
-        self.scenario_name = options._name(scenario_name)
+        self.scenario_name = options.check_scenario(scenario_name)
         self.thresholds = RuleThresholds() if thresholds is None else thresholds
         self.ctrl = ControllerParams() if ctrl is None else ctrl
         self.name = name

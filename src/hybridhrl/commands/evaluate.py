@@ -17,7 +17,7 @@ CHUNK = 100  # episodes per compiled call (drives the progress bar)
 def add_arguments(parser):
     add_scenario_argument(parser, allow_both=True, default="both")
     parser.add_argument("--policy", default="rule", metavar="NAME",
-                        help="policy name (default: rule)")
+                        help="policy: rule (default); learned agents register more names")
     parser.add_argument("--episodes", type=int_at_least(1), default=None,
                         help="number of test cases (default: 500, the paper's)")
     parser.add_argument("--seed", type=int_at_least(0), default=None,
