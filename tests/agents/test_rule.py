@@ -130,3 +130,20 @@ def test_rule_policy_jits_and_vmaps_over_scenes():
 def test_unknown_scenario_is_rejected():
     with pytest.raises(ValueError, match="scenario"):
         RulePolicy("roundabout")
+
+
+def test_wait_in_box_stopping_point_is_clear_of_the_inner_oncoming_lane():
+    from hybridhrl.agents.options import layout_of, wait_stop_points
+    from hybridhrl.scenarios.left_turn import EGO_ROUTE, conflict_y
+    from hybridhrl.sim.collision import boxes_overlap
+    from hybridhrl.sim.layout import pose_on_route
+
+    params = default_params("left_turn")
+    layout = layout_of(params)
+    s_front = wait_stop_points(layout)[1]
+    x, y, h = pose_on_route(layout.routes, jnp.int32(EGO_ROUTE), s_front - 0.5 * params.ego.length)
+    # A southbound car in the inner lane anywhere near the conflict point.
+    ys = conflict_y(layout, 0) + jnp.linspace(-6.0, 6.0, 25)
+    hit = boxes_overlap(x, y, h, params.ego.length, params.ego.width,
+                        -0.5 * params.lane_width, ys, -jnp.pi / 2, 4.5, 1.8)
+    assert not bool(jnp.any(hit))
