@@ -87,3 +87,26 @@ def test_resume_with_other_config_refused(tmp_path, tiny):
     with pytest.raises(CheckpointError, match="another config"):
         run_training(tiny.replace(learning_rate=0.5), tmp_path, resume=True, progress=False,
                      final_eval=False, log=lambda *a: None)
+
+
+def test_select_best_keeps_validation_best_and_survives_resume(tmp_path, tiny):
+    from hybridhrl.train.driver import load_policy_checkpoint
+
+    c = tiny.replace(eval_every=1, eval_cases=4, select_best=True)
+    full = run_training(c, tmp_path / "a", progress=False, final_eval=False)
+    run_training(c, tmp_path / "b", progress=False, final_eval=False, max_chunks=2,
+                 log=lambda *a: None)
+    resumed = run_training(c, tmp_path / "b", progress=False, final_eval=False, resume=True,
+                           log=lambda *a: None)
+    assert full["selected_chunks"] == resumed["selected_chunks"]
+    assert all(0 <= ch < c.num_chunks for ch in full["selected_chunks"])
+    with open(tmp_path / "a" / "curves.csv") as f:
+        rows = list(csv.DictReader(f))
+    for s, ch in enumerate(full["selected_chunks"]):
+        scores = [float(r["test_success"]) + 1e-4 * float(r["test_ret"]) for r in rows
+                  if int(r["seed"]) == s]
+        assert ch == int(np.argmax(scores))
+    pol_a, head = load_policy_checkpoint(tmp_path / "a" / "policy.ckpt", seed=0)
+    pol_b, _ = load_policy_checkpoint(tmp_path / "b" / "policy.ckpt", seed=0)
+    assert head["selected_chunks"] == full["selected_chunks"]
+    assert same(pol_a.nets, pol_b.nets)

@@ -129,6 +129,9 @@ class TrainConfig:
       eval_cases: held-out cases per periodic evaluation.
       eval_seed: PRNG seed of the held-out cases of the periodic evaluation.
       checkpoint_every: chunks between checkpoints (0: only at the end).
+      select_best: the final policy of each seed is the one with the best held-out
+        (validation, `eval_seed`, disjoint from the test cases) success over the periodic
+        evaluations, instead of the last one (needs eval_every > 0).
       env_overrides: flat EnvParams overrides, e.g. {"density": 30}.
       observation: 'paper' (the paper's 24 features) or 'extended' (adds relative positions,
         steering angle and lane-centre deviation).
@@ -157,6 +160,7 @@ class TrainConfig:
     eval_cases: int = 100
     eval_seed: int = 12345
     checkpoint_every: int = 0
+    select_best: bool = False
     env_overrides: Any = dataclasses.field(default_factory=dict)
     observation: str = "paper"
     reward_scale: float = 0.1

@@ -152,6 +152,45 @@ def _harness_evaluate(trainer, policy, num_cases):
                            chunk=min(250, num_cases))
 
 
+def validation_score(ev: dict):
+    """Per-seed model-selection score on the held-out (validation) cases: success rate,
+    ties broken by the mean return."""
+    return np.asarray(ev["success"], np.float64) + 1e-4 * np.asarray(ev["ret"], np.float64)
+
+
+def _update_best(best, nets, ev, chunk, out, config):
+    """Keep, per seed, the networks with the best validation score so far (best.ckpt)."""
+    score = validation_score(ev)
+    if best is None:
+        best = {"score": np.full_like(score, -np.inf), "chunk": np.full(score.shape, -1),
+                "nets": nets}
+    better = score > best["score"]
+    if not better.any():
+        return best
+    mask = jnp.asarray(better)
+    pick = lambda a, b: jnp.where(mask.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)  # noqa: E731
+    best = {"score": np.where(better, score, best["score"]),
+            "chunk": np.where(better, chunk, best["chunk"]),
+            "nets": eqx.combine(jax.tree_util.tree_map(
+                pick, eqx.filter(nets, eqx.is_array), eqx.filter(best["nets"], eqx.is_array)),
+                eqx.filter(nets, eqx.is_array, inverse=True))}
+    if out is not None:
+        head = policy_header(config, "policy", chunk, -1)
+        head["best_score"] = best["score"].tolist()
+        head["best_chunk"] = best["chunk"].tolist()
+        ckpt.save(out / "best.ckpt", best["nets"], head)
+    return best
+
+
+def _load_best(out, trainer):
+    path = out / "best.ckpt"
+    if not path.is_file():
+        return None
+    head, nets = ckpt.load(path, nets_like(trainer), kind="policy")
+    return {"score": np.asarray(head["best_score"]), "chunk": np.asarray(head["best_chunk"]),
+            "nets": nets}
+
+
 # ---------------------------------------------------------------------------- main loop
 def run_training(config: TrainConfig, out_dir=None, *, seed: int = 0, resume: bool = False,
                  progress: bool = True, max_chunks: int | None = None,
@@ -178,6 +217,7 @@ def run_training(config: TrainConfig, out_dir=None, *, seed: int = 0, resume: bo
         log(f"resuming from chunk {start_chunk} of {config.num_chunks}")
     else:
         state = trainer.init(seed_keys(seed, config.num_seeds))
+    best = _load_best(out, trainer) if (resume and out is not None) else None
     wall0 = time.time()
     bar = None
     if progress:
@@ -201,6 +241,8 @@ def run_training(config: TrainConfig, out_dir=None, *, seed: int = 0, resume: bo
             for s, r in enumerate(new_rows):
                 for k, v in ev.items():
                     r[f"test_{k}"] = float(v[s])
+            if config.select_best:
+                best = _update_best(best, state.nets, ev, chunk, out, config)
         rows += new_rows
         chunks_run += 1  # noqa: SIM113
         last_chunk = chunk
@@ -223,11 +265,17 @@ def run_training(config: TrainConfig, out_dir=None, *, seed: int = 0, resume: bo
                "finished": last_chunk + 1 >= config.num_chunks,
                "steps_per_env": (last_chunk + 1) * config.chunk_steps,
                "env_steps_per_seed": (last_chunk + 1) * config.chunk_steps * config.num_envs}
+    final_nets = state.nets
+    if config.select_best and best is not None:
+        final_nets = best["nets"]
+        summary["selected_chunks"] = [int(c) for c in best["chunk"]]
+        summary["selected_validation_score"] = [float(v) for v in best["score"]]
     if summary["finished"] and out is not None:
-        ckpt.save(out / "policy.ckpt", state.nets, policy_header(
-            config, "policy", last_chunk, int(np.asarray(state.step)[0])))
+        head = policy_header(config, "policy", last_chunk, int(np.asarray(state.step)[0]))
+        head["selected_chunks"] = summary.get("selected_chunks")
+        ckpt.save(out / "policy.ckpt", final_nets, head)
         if final_eval:
-            res = final_evaluation(trainer, state.nets, out)
+            res = final_evaluation(trainer, final_nets, out)
             summary["final_eval"] = aggregate_evals(res)
         ckpt.atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     summary["state"] = state
@@ -235,9 +283,15 @@ def run_training(config: TrainConfig, out_dir=None, *, seed: int = 0, resume: bo
 
 
 def aggregate_evals(results: list[dict]) -> dict:
-    """Mean and standard deviation over seeds of every numeric metric."""
+    """Mean and standard deviation over seeds of every numeric metric (None entries, e.g.
+    time_to_cross without a success, are left out of that metric)."""
     metrics = [r.get("metrics", r) for r in results]
-    keys = [k for k, v in metrics[0].items() if isinstance(v, int | float)]
-    return {k: {"mean": float(np.mean([m[k] for m in metrics])),
-                "std": float(np.std([m[k] for m in metrics])),
-                "per_seed": [float(m[k]) for m in metrics]} for k in keys}
+    keys = [k for k in metrics[0] if all(isinstance(m.get(k), int | float | type(None))
+                                         for m in metrics)]
+    out = {}
+    for k in keys:
+        vals = [float(m[k]) for m in metrics if m.get(k) is not None]
+        if vals:
+            out[k] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)),
+                      "per_seed": [None if m.get(k) is None else float(m[k]) for m in metrics]}
+    return out
