@@ -48,7 +48,7 @@ class RuleThresholds(eqx.Module):
     seeds by `python -m hybridhrl.evaluate.tune` at the calibrated densities.
     """
 
-    lt_time_gap: float = 1.3  # left turn: smallest accepted |arrival-time difference| [s]
+    lt_time_gap: float = 1.6  # left turn: smallest accepted |arrival-time difference| [s]
     gs_gap_ahead: float = 1.0  # go straight: smallest gap to the adjacent leader [m]
     gs_gap_behind: float = 1.0  # go straight: smallest gap to the adjacent follower [m]
     gs_behind_time: float = 0.0  # go straight: extra gap per m/s of follower closing speed [s]
