@@ -25,7 +25,9 @@ def test_preset_round_trip(tmp_path):
                       grid={"lt_time_gap": (1.0, 1.7)})
     doc = json.loads(path.read_text())
     assert doc["scenario"] == "left_turn" and doc["command"].startswith("python -m")
-    assert tune.load_preset("left_turn", path) == th
+    # Only the scenario's own thresholds are stored; the others keep the code defaults.
+    assert doc["thresholds"] == {"lt_time_gap": 1.7}
+    assert tune.load_preset("left_turn", path) == RuleThresholds(lt_time_gap=1.7)
 
 
 @pytest.mark.parametrize("scenario", ["left_turn", "go_straight"])

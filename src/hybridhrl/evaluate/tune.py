@@ -87,8 +87,14 @@ def preset_path(scenario: str) -> Path:
     return CONFIG_DIR / f"rule_{canonical_name(scenario)}.json"
 
 
-def thresholds_dict(th: RuleThresholds) -> dict:
-    return {f.name: float(getattr(th, f.name)) for f in dataclasses.fields(th)}
+def thresholds_dict(th: RuleThresholds, scenario: str | None = None) -> dict:
+    """Threshold values by name; only `scenario`'s own (lt_* / gs_*) when it is given."""
+    prefix = "" if scenario is None else _PREFIX[canonical_name(scenario)]
+    return {f.name: float(getattr(th, f.name)) for f in dataclasses.fields(th)
+            if f.name.startswith(prefix)}
+
+
+_PREFIX = {"left_turn": "lt_", "go_straight": "gs_"}
 
 
 def write_preset(path, scenario: str, best: RuleThresholds, metrics: dict, *, episodes: int,
@@ -98,7 +104,7 @@ def write_preset(path, scenario: str, best: RuleThresholds, metrics: dict, *, ep
         "format_version": PRESET_VERSION,
         "scenario": canonical_name(scenario),
         "policy": "rule",
-        "thresholds": thresholds_dict(best),
+        "thresholds": thresholds_dict(best, scenario),
         "tuning": {"seed": seed, "episodes": episodes, "density": density,
                    "objective": "mean return", "grid": {k: list(v) for k, v in grid.items()},
                    "metrics": metrics},
@@ -115,13 +121,14 @@ def write_preset(path, scenario: str, best: RuleThresholds, metrics: dict, *, ep
 
 
 def load_preset(scenario: str, path=None) -> RuleThresholds:
-    """Thresholds from the preset file (the code defaults when the file is absent)."""
+    """Thresholds from the preset file (the code defaults when the file is absent); only the
+    scenario's own thresholds are read, the others keep their defaults."""
     path = preset_path(scenario) if path is None else Path(path)
     if not path.exists():
         return RuleThresholds()
     with open(path) as f:
         doc = json.load(f)
-    fields = {f.name for f in dataclasses.fields(RuleThresholds)}
+    fields = set(thresholds_dict(RuleThresholds(), scenario))
     values = {k: float(v) for k, v in doc.get("thresholds", {}).items() if k in fields}
     return RuleThresholds(**values)
 
