@@ -38,6 +38,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import EnvConfig, default_params
+from hybridhrl.env.wrappers import reset_where_done
 from hybridhrl.train.hybrid_reward import CONSERVATIVE, hybrid_reward
 
 ACTION_LEVELS = ("continuous", "discrete", "behavior", "waypoint")
@@ -80,7 +81,7 @@ class _Core:
         self.reset_fn = jax.jit(self._reset)
         self.step_fn = jax.jit(self._step)
         self.v_reset_fn = jax.jit(jax.vmap(self._reset))
-        self.v_step_fn = jax.jit(jax.vmap(self._step_autoreset))
+        self.v_step_fn = jax.jit(self._step_batch)
 
     # ----------------------------------------------------------------- spaces
     def action_space(self) -> gym.Space:
@@ -162,14 +163,14 @@ class _Core:
         info["option"] = option
         return key, jnp.clip(obs, -OBS_BOUND, OBS_BOUND), state, reward, term, trunc, info
 
-    def _step_autoreset(self, key, state, action):
-        key, obs, state, reward, term, trunc, info = self._step(key, state, action)
-        done = term | trunc
-        key_after, obs_reset, state_reset = self._reset(key)
+    def _step_batch(self, keys, states, actions):
+        """Batched step with SAME_STEP autoreset; resets only the sub-envs that ended."""
+        keys, obs, states, reward, term, trunc, info = jax.vmap(self._step)(keys, states, actions)
         info["final_obs"] = obs
-        state = jax.tree_util.tree_map(lambda r, s: jnp.where(done, r, s), state_reset, state)
-        return (jnp.where(done, key_after, key), jnp.where(done, obs_reset, obs), state, reward,
-                term, trunc, info)
+        keys, obs, states = reset_where_done(
+            lambda k, rows: jax.vmap(self._reset)(k), term | trunc, keys, (keys, obs, states),
+            max(1, -(-keys.shape[0] // 16)))
+        return keys, obs, states, reward, term, trunc, info
 
 
 def _to_python_info(info) -> dict:

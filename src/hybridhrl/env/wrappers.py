@@ -15,6 +15,48 @@ def _select(done, new, old):
     return jax.tree_util.tree_map(pick, new, old)
 
 
+def _take_rows(tree, rows):
+    """Rows `rows` of every leaf (None = all rows)."""
+    return tree if rows is None else jax.tree_util.tree_map(lambda x: x[rows], tree)
+
+
+def reset_where_done(reset_fn, done, keys_reset, current, max_resets: int):
+    """Replace the rows of `current` where `done` by fresh resets, computing few resets.
+
+    Args:
+      reset_fn: (keys (R, 2), rows (R,) int or None for all) -> pytree like `current` with R
+        rows; it resets the envs `rows` with `keys`.
+      done: (B,) bool.
+      keys_reset: (B, 2) the reset key of each env.
+      current: pytree with leading axis B (e.g. (obs, state)).
+      max_resets: size R of the compacted reset batch. When more envs are done, every env is
+        reset and selected (so results never depend on R).
+
+    The output equals `where(done, reset_fn(keys_reset, None), current)` row by row. The choice
+    is a `lax.cond` on the number of done envs: under an outer `jax.vmap` it becomes a select
+    that runs both branches.
+    """
+    batch = done.shape[0]
+    k = int(min(max(max_resets, 1), batch))
+
+    def reset_all(_):
+        return _select(done, reset_fn(keys_reset, None), current)
+
+    def reset_few(_):
+        # Indices of (up to k) done envs; padding repeats env 0, which is then written with
+        # its own value (its reset if it ended, its current value if not).
+        rows = jnp.nonzero(done, size=k, fill_value=0)[0]
+        fresh = reset_fn(keys_reset[rows], rows)
+        d = done[rows]
+
+        def scatter(new, old):
+            return old.at[rows].set(_select(d, new, old[rows]))
+
+        return jax.tree_util.tree_map(scatter, fresh, current)
+
+    return jax.lax.cond(jnp.sum(done) <= k, reset_few, reset_all, None)
+
+
 class AutoReset:
     """Resets an episode inside `step` when it ends, so that `lax.scan` can run forever.
 
@@ -81,26 +123,9 @@ class AutoReset:
             self.env.step, in_axes=(0, 0, 0, p_axis))(keys_step, states, actions, params)
         done = terminated | truncated
         v_reset = jax.vmap(self.env.reset, in_axes=(0, p_axis))
-
-        def reset_all(_):
-            obs_r, state_r = v_reset(keys_reset, params)
-            return _select(done, obs_r, obs), _select(done, state_r, state_next)
-
-        def reset_few(_):
-            # Indices of (up to k) ended envs; padding repeats env 0, which then gets written
-            # with its own value (its reset if it ended, its next state if not).
-            idx = jnp.nonzero(done, size=k, fill_value=0)[0]
-            p_idx = jax.tree_util.tree_map(lambda x: x[idx], params) if params_batched \
-                else params
-            obs_r, state_r = v_reset(keys_reset[idx], p_idx)
-            d = done[idx]
-
-            def scatter(new, old):
-                return old.at[idx].set(_select(d, new, old[idx]))
-
-            return (scatter(obs_r, obs),
-                    jax.tree_util.tree_map(scatter, state_r, state_next))
-
-        obs_out, state_out = jax.lax.cond(jnp.sum(done) <= k, reset_few, reset_all, None)
+        obs_out, state_out = reset_where_done(
+            lambda keys, rows: v_reset(keys, _take_rows(params, rows) if params_batched
+                                       else params),
+            done, keys_reset, (obs, state_next), k)
         info = {**info, "final_obs": obs}
         return obs_out, state_out, reward, terminated, truncated, info
