@@ -64,22 +64,22 @@ def leader_gaps(layout: Layout, veh: Vehicles):
     r = jax_tree_take(layout.routes, veh.route)
     e = veh.s - r.len_entry - r.len_mid
     half = 0.5 * veh.length
-    # Pairwise (i, j): i follower (rows), j candidate leader (columns).
-    ds = veh.s[None, :] - veh.s[:, None]
-    de = e[None, :] - e[:, None]
-    same_route = veh.route[:, None] == veh.route[None, :]
-    same_entry = (r.entry_lane[:, None] == r.entry_lane[None, :]) & (
-        e[None, :] <= veh.length[None, :])
-    same_exit = (r.exit_lane[:, None] == r.exit_lane[None, :]) & (
-        e[None, :] >= -veh.length[None, :])
-    diff = jnp.where(same_route | same_entry, ds, de)
-    candidate = (same_route | same_entry | same_exit) & (diff > 0.0)
-    n = veh.s.shape[-1]
-    candidate = candidate & veh.valid[None, :] & ~jnp.eye(n, dtype=bool)
-    gap = jnp.where(candidate, diff - half[:, None] - half[None, :], idm.FREE_GAP)
-    j = jnp.argmin(gap, axis=1)
-    best = jnp.take_along_axis(gap, j[:, None], axis=1)[:, 0]
-    lead_speed = jnp.where(best < idm.FREE_GAP, veh.speed[j], veh.speed)
+    # Pairwise (i, j): i follower (rows), j candidate leader (columns). Along the shared
+    # entry the arc lengths compare directly, in a shared exit lane the exit coordinates.
+    col, row = (lambda a: a[None, :]), (lambda a: a[:, None])
+    same_route = row(veh.route) == col(veh.route)
+    same_entry = (row(r.entry_lane) == col(r.entry_lane)) & col(e <= veh.length)
+    same_exit = (row(r.exit_lane) == col(r.exit_lane)) & col(e >= -veh.length)
+    along = same_route | same_entry
+    ahead = jnp.where(along, col(veh.s) > row(veh.s), col(e) > row(e))  # never i itself
+    gap = jnp.where(along, col(veh.s - half) - row(veh.s + half),
+                    col(e - half) - row(e + half))
+    candidate = (along | same_exit) & ahead & col(veh.valid)
+    gap = jnp.where(candidate, gap, idm.FREE_GAP)
+    best = jnp.min(gap, axis=1)
+    # The nearest leader's speed, without an argmin (a slow pair reduction on CPU).
+    lead_speed = jnp.min(jnp.where(gap == row(best), col(veh.speed), jnp.inf), axis=1)
+    lead_speed = jnp.where(best < idm.FREE_GAP, lead_speed, veh.speed)
     return best, lead_speed
 
 
@@ -164,6 +164,19 @@ def step_traffic(
     )
 
 
+def two_uniforms(key, n: int):
+    """Two independent uniforms in (0, 1) per slot, shape (n,) each, from one 32-bit draw.
+
+    Each uses 16 bits (resolution 1.5e-5, plenty for a desired speed and an entry gap): the
+    threefry hash is a large share of a step on CPU, so draw half as many words.
+    """
+    bits = jax.random.bits(key, (n,), jnp.uint32)
+    scale = 1.0 / 65536.0
+    hi = ((bits >> 16).astype(jnp.float32) + 0.5) * scale
+    lo = ((bits & 0xFFFF).astype(jnp.float32) + 0.5) * scale
+    return hi, lo
+
+
 def reenter(key, layout: Layout, veh: Vehicles, p: TrafficParams) -> Vehicles:
     """Let recycled empty slots re-enter at their route start when the lane entrance is clear.
 
@@ -177,19 +190,20 @@ def reenter(key, layout: Layout, veh: Vehicles, p: TrafficParams) -> Vehicles:
     same_lane = r.entry_lane[:, None] == r.entry_lane[None, :]
     rear = veh.s - 0.5 * veh.length
     occupied = same_lane & veh.valid[None, :]
-    clearance = jnp.min(jnp.where(occupied, rear[None, :], idm.FREE_GAP), axis=1)
-    first_speed_idx = jnp.argmin(jnp.where(occupied, rear[None, :], idm.FREE_GAP), axis=1)
+    rear_in_lane = jnp.where(occupied, rear[None, :], idm.FREE_GAP)
+    clearance = jnp.min(rear_in_lane, axis=1)
+    # Speed of that last car (min over ties, without an argmin).
+    last_speed = jnp.min(jnp.where(rear_in_lane == clearance[:, None], veh.speed[None, :],
+                                   jnp.inf), axis=1)
     waiting = veh.recycle & ~veh.valid
     lower = jnp.tril(jnp.ones((n, n), bool), k=-1)
     blocked_by_lower = jnp.any(same_lane & lower & waiting[None, :], axis=1)
     s_enter = 0.5 * veh.length
     enters = waiting & ~blocked_by_lower & (clearance - veh.length >= veh.entry_gap)
-    key_speed, key_gap = jax.random.split(key)
-    new_v0 = jax.random.uniform(key_speed, (n,), minval=p.entry_speed_min, maxval=p.entry_speed_max)
-    new_gap = p.entry_gap_min + jax.random.exponential(key_gap, (n,)) * (
-        p.entry_gap_mean - p.entry_gap_min
-    )
-    ahead_speed = jnp.where(clearance < idm.FREE_GAP, veh.speed[first_speed_idx], new_v0)
+    u_speed, u_gap = two_uniforms(key, n)
+    new_v0 = p.entry_speed_min + u_speed * (p.entry_speed_max - p.entry_speed_min)
+    new_gap = p.entry_gap_min - jnp.log(u_gap) * (p.entry_gap_mean - p.entry_gap_min)
+    ahead_speed = jnp.where(clearance < idm.FREE_GAP, last_speed, new_v0)
     return eqx.tree_at(
         lambda v: (v.s, v.speed, v.accel, v.desired_speed, v.valid, v.entry_gap),
         veh,
