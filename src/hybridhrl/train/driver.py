@@ -13,6 +13,7 @@ Files written to `out_dir`:
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import time
@@ -74,6 +75,15 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def eval_params(trainer: Trainer):
+    """Evaluation world: the training params with the default reward weights (reward
+    overrides shape training only, so evaluation rewards compare with the rule's)."""
+    from hybridhrl.env import default_params
+
+    return dataclasses.replace(trainer.env_params,
+                               reward=default_params(trainer.config.scenario).reward)
+
+
 def heldout_eval(trainer: Trainer, nets, num_cases: int, seed: int) -> dict:
     """Greedy evaluation of every seed's networks on `num_cases` fixed cases: (S,) means."""
     keys = jax.random.split(jax.random.PRNGKey(seed), num_cases)
@@ -89,7 +99,7 @@ def _eval_fn(trainer: Trainer, num_cases: int):
     key = (trainer.config, num_cases)
     if key not in _EVAL_CACHE:
         def one(nets, keys):
-            return rollout_cases(trainer.env, trainer.env_params, trainer.policy(nets), keys)
+            return rollout_cases(trainer.env, eval_params(trainer), trainer.policy(nets), keys)
 
         _EVAL_CACHE[key] = eqx.filter_jit(eqx.filter_vmap(one, in_axes=(0, None)))
     return _EVAL_CACHE[key]
@@ -148,7 +158,7 @@ def _harness_evaluate(trainer, policy, num_cases):
     from hybridhrl.evaluate.harness import evaluate_policy  # noqa: PLC0415
 
     return evaluate_policy(trainer.config.scenario, policy, policy_name=trainer.config.agent,
-                           episodes=num_cases, params=trainer.env_params, env=trainer.env,
+                           episodes=num_cases, params=eval_params(trainer), env=trainer.env,
                            chunk=min(250, num_cases))
 
 
