@@ -54,6 +54,8 @@ def reset_where_done(reset_fn, done, keys_reset, current, max_resets: int):
 
         return jax.tree_util.tree_map(scatter, fresh, current)
 
+    if k >= batch:  # nothing to save (e.g. batch 1): a plain select, no cond
+        return reset_all(None)
     return jax.lax.cond(jnp.sum(done) <= k, reset_few, reset_all, None)
 
 
