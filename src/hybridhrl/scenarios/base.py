@@ -97,6 +97,18 @@ def spaced_chain(key, num: int, front_s, scene: SceneParams):
     return s, entry_gap
 
 
+def chain_speed_cap(s_chain, length, idm_p):
+    """Highest start speed of each car of a chain (front car first) that IDM can follow with:
+    its bumper gap covers the equilibrium gap s0 + v T, so v <= (gap - s0) / T [m/s].
+
+    The front car gets no cap (inf). Starting every car at its desired speed regardless of the
+    gap puts fast cars a few metres behind slow ones, which no braking limit can resolve.
+    """
+    spacing = jnp.concatenate([jnp.full((1,), jnp.inf), s_chain[:-1] - s_chain[1:]])
+    gap = spacing - length
+    return jnp.maximum(gap - idm_p.min_gap, 0.0) / jnp.maximum(idm_p.time_headway, 1e-3)
+
+
 def nearest_by(key_values, mask, k: int = NUM_TARGETS):
     """Indices of the `k` smallest `key_values` among `mask`, and which of them exist."""
     big = jnp.where(mask, key_values, idm.FREE_GAP)

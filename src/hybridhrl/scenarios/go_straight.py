@@ -14,7 +14,14 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from hybridhrl.scenarios.base import NO_LANE, SceneParams, Task, register, spaced_chain
+from hybridhrl.scenarios.base import (
+    NO_LANE,
+    SceneParams,
+    Task,
+    chain_speed_cap,
+    register,
+    spaced_chain,
+)
 from hybridhrl.sim import idm
 from hybridhrl.sim.bicycle import EgoParams, EgoState, make_ego
 from hybridhrl.sim.layout import (
@@ -113,6 +120,9 @@ class GoStraight:
         on_map = s >= 0.5 * scene.vehicle_length  # the whole car inside the arm
         flow_valid = on_map & ~behind_blocker & ~near_ego
         v0 = jax.random.uniform(k_speed, (m,), minval=scene.speed_min, maxval=scene.speed_max)
+        cap0 = chain_speed_cap(s0, scene.vehicle_length, traffic.idm)
+        cap1 = chain_speed_cap(s1, scene.vehicle_length, traffic.idm)
+        cap = jnp.where(lane == 0, cap0[rank], cap1[rank])
 
         has_blocker = blocked != NO_LANE
         ones = jnp.ones(n)
@@ -120,7 +130,7 @@ class GoStraight:
             route=jnp.concatenate([blocker_route[None],
                                    route_id(SOUTH, STRAIGHT_INNER) + lane]).astype(jnp.int32),
             s=jnp.concatenate([blocker_s[None], s]),
-            speed=jnp.concatenate([jnp.zeros(1), v0]),
+            speed=jnp.concatenate([jnp.zeros(1), jnp.minimum(v0, cap)]),
             accel=jnp.zeros(n),
             desired_speed=jnp.concatenate([jnp.ones(1), v0]),
             length=ones * scene.vehicle_length,

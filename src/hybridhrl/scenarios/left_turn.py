@@ -20,6 +20,7 @@ from hybridhrl.scenarios.base import (
     NUM_TARGETS,
     SceneParams,
     Task,
+    chain_speed_cap,
     nearest_by,
     register,
     spaced_chain,
@@ -109,10 +110,13 @@ class LeftTurn:
         kind = jnp.where(lane == 0, jnp.where(turns, LEFT_TURN, STRAIGHT_INNER),
                          jnp.where(turns, RIGHT_TURN, STRAIGHT_OUTER))
         v0 = jax.random.uniform(k_speed, (n,), minval=scene.speed_min, maxval=scene.speed_max)
+        cap0 = chain_speed_cap(s0, scene.vehicle_length, traffic.idm)
+        cap1 = chain_speed_cap(s1, scene.vehicle_length, traffic.idm)
+        speed = jnp.minimum(v0, jnp.where(lane == 0, cap0[rank], cap1[rank]))
         veh = Vehicles(
             route=(NORTH * ROUTES_PER_ARM + kind).astype(jnp.int32),
             s=s,
-            speed=v0,
+            speed=speed,
             accel=jnp.zeros(n),
             desired_speed=v0,
             length=jnp.full(n, 1.0) * scene.vehicle_length,

@@ -117,11 +117,19 @@ def stop_line_gap(layout: Layout, veh: Vehicles, signals, comfort_decel):
 
 
 def turn_speed_limit(layout: Layout, veh: Vehicles, p: TrafficParams):
-    """Desired speed capped by the turn's radius near and inside turns [m/s], shape (N,)."""
+    """Desired speed capped near and inside turns [m/s], shape (N,).
+
+    Inside a turn the cap is v_turn = sqrt(turn_lateral_accel * radius). Within
+    `turn_slowdown_distance` before it, the cap is the speed from which a car reaches v_turn
+    at the IDM comfortable deceleration, sqrt(v_turn^2 + 2 b d). A cap that jumps straight to
+    v_turn makes IDM brake at its limit, and the car behind runs into it.
+    """
     r = jax_tree_take(layout.routes, veh.route)
-    near = (veh.s > r.len_entry - p.turn_slowdown_distance) & (veh.s < r.len_entry + r.len_mid)
+    to_turn = r.len_entry - veh.s  # distance to the start of the turn [m]
+    near = (to_turn < p.turn_slowdown_distance) & (veh.s < r.len_entry + r.len_mid)
     v_turn = jnp.sqrt(p.turn_lateral_accel * r.radius)
-    capped = jnp.minimum(veh.desired_speed, v_turn)
+    v_cap = jnp.sqrt(v_turn**2 + 2.0 * p.idm.comfort_decel * jnp.maximum(to_turn, 0.0))
+    capped = jnp.minimum(veh.desired_speed, v_cap)
     return jnp.where((r.turn != 0) & near, capped, veh.desired_speed)
 
 
