@@ -7,7 +7,6 @@ Result JSON (stable keys): `scenario`, `policy`, `episodes`, `seed`, `metrics` (
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from hybridhrl._io import atomic_write_json
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.metrics import summarize
@@ -82,14 +82,7 @@ def evaluate_policy(scenario: str, policy, *, policy_name: str | None = None,
 
 def write_result(path, doc: dict) -> None:
     """Write the result JSON atomically (temp file, fsync, rename)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(doc, f, indent=2)
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic_write_json(path, doc)
 
 
 def check_writable(path) -> str | None:

@@ -16,10 +16,10 @@ import argparse
 import dataclasses
 import itertools
 import json
-import os
 import sys
 from pathlib import Path
 
+from hybridhrl._io import atomic_write_json
 from hybridhrl.agents.rule import RulePolicy, RuleThresholds
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
@@ -110,14 +110,7 @@ def write_preset(path, scenario: str, best: RuleThresholds, metrics: dict, *, ep
                    "metrics": metrics},
         "command": command,
     }
-    path = Path(path)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(doc, f, indent=2)
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic_write_json(path, doc)
 
 
 def load_preset(scenario: str, path=None) -> RuleThresholds:

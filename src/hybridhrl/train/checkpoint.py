@@ -14,12 +14,12 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 import struct
-import tempfile
 from pathlib import Path
 
 import equinox as eqx
+
+from hybridhrl._io import atomic_write_bytes  # noqa: F401  (re-exported for callers)
 
 MAGIC = b"HYBRIDHRL-CKPT\x00\x01"
 FORMAT_VERSION = 1
@@ -30,29 +30,6 @@ class CheckpointError(ValueError):
     """A checkpoint file that cannot be used (truncated, foreign, other version, mismatch)."""
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write `data` to `path` via a fsynced temporary file and os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    try:
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-    except OSError:
-        pass
 
 
 def atomic_write_text(path: Path, text: str) -> None:
