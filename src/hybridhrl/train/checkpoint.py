@@ -19,7 +19,7 @@ from pathlib import Path
 
 import equinox as eqx
 
-from hybridhrl._io import atomic_write_bytes  # noqa: F401  (re-exported for callers)
+from hybridhrl._io import atomic_write_bytes
 
 MAGIC = b"HYBRIDHRL-CKPT\x00\x01"
 FORMAT_VERSION = 1
