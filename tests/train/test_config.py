@@ -25,6 +25,10 @@ def test_bad_values_name_the_field():
         TrainConfig(exploration={"reading": "paper_maybe"})
     with pytest.raises(ValueError, match="ExplorationConfig.eta"):
         TrainConfig(exploration={"eta": 1.5})
+    with pytest.raises(ValueError, match="TrainConfig.target_tau"):
+        TrainConfig(target_tau=1.5)
+    with pytest.raises(ValueError, match="TrainConfig.grad_clip"):
+        TrainConfig(grad_clip=-1.0)
     with pytest.raises(ValueError, match="no field 'lr'"):
         from_dict({"lr": 0.1})
     with pytest.raises(ValueError, match="preset"):

@@ -98,3 +98,22 @@ def test_terms_sum_to_layer_rewards_and_batch():
         assert jnp.allclose(r[layer], sum(terms[layer].values()))
     assert jnp.allclose(r["behavior"], jnp.array([-T, -T - 50, -T]))
     assert jnp.allclose(r["throttle"], jnp.array([-T - 50, -T, -T]))
+
+
+@pytest.mark.parametrize("share", [0.0, 0.5, 1.0])
+def test_conservative_collision_share_also_charges_behavior(share):
+    w = RewardParams(collision_penalty=50.0, time_penalty=0.2, unsafe_penalty=0.3,
+                     conservative_collision_share=share)
+    r = {k: float(v) for k, v in hybrid_reward(info(collision=True), jnp.int32(CONSERVATIVE),
+                                                w).items()}
+    # The action layer still pays in full; behavior pays the share on top.
+    assert r == approx({"behavior": -T - share * 50, "throttle": -T - 50, "steering": -T})
+    # A proactive collision is unchanged: behavior alone pays.
+    p = {k: float(v) for k, v in hybrid_reward(info(collision=True), jnp.int32(PROACTIVE),
+                                                w).items()}
+    assert p == approx({"behavior": -T - 50, "throttle": -T, "steering": -T})
+
+
+def test_conservative_collision_share_out_of_range_is_refused():
+    with pytest.raises(ValueError, match="conservative_collision_share"):
+        RewardParams(conservative_collision_share=1.5)

@@ -110,3 +110,25 @@ def test_select_best_keeps_validation_best_and_survives_resume(tmp_path, tiny):
     pol_b, _ = load_policy_checkpoint(tmp_path / "b" / "policy.ckpt", seed=0)
     assert head["selected_chunks"] == full["selected_chunks"]
     assert same(pol_a.nets, pol_b.nets)
+
+
+def test_polyak_target_moves_tau_of_the_way():
+    from hybridhrl.train.loop import _polyak
+
+    online = {"w": np.array([1.0, 3.0], np.float32), "name": "static"}
+    target = {"w": np.array([0.0, 1.0], np.float32), "name": "static"}
+    out = _polyak(online, target, 0.25)
+    np.testing.assert_allclose(out["w"], [0.25, 1.5])
+    assert out["name"] == "static"
+
+
+def test_soft_targets_and_clipping_train(tiny):
+    # Soft targets: after an update the target differs from both its start and the online net.
+    trainer = make_train(tiny.replace(target_tau=0.5, grad_clip=1.0))
+    s0 = trainer.init(seed_keys(4, 2))
+    s, m = trainer.chunk(s0)
+    assert np.isfinite(np.asarray(m["loss_b"])).all()
+    w0 = np.asarray(s0.target.behavior.mlp.layers[0].weight)
+    wt = np.asarray(s.target.behavior.mlp.layers[0].weight)
+    wo = np.asarray(s.nets.behavior.mlp.layers[0].weight)
+    assert not np.allclose(wt, w0) and not np.allclose(wt, wo)

@@ -53,10 +53,16 @@ class RewardParams(eqx.Module):
     lane_deviation_penalty: float = 0.1  # per metre of lane-centre deviation and step
     unsafe_ttc: float = 1.5  # [s]; time-to-collision below this is unsafe
     unsafe_penalty: float = 0.1  # per unsafe step
+    # Hybrid reward only: share of the collision penalty also charged to the behavior layer
+    # when the conservative option (WAIT / FOLLOW) was active. 0 is DESIGN.md's table (the
+    # action layer alone pays); see hybridhrl.train.hybrid_reward.
+    conservative_collision_share: float = 0.0
 
     def __check_init__(self):
         for f in dataclasses.fields(self):
             check_range("RewardParams", f.name, getattr(self, f.name), 0.0)
+        check_range("RewardParams", "conservative_collision_share",
+                    self.conservative_collision_share, 0.0, 1.0)
 
 
 class EnvParams(eqx.Module):

@@ -123,7 +123,10 @@ class TrainConfig:
       learning_rate: Adam step size.
       gamma: discount per step.
       huber_delta: Huber loss threshold.
-      target_period: updates between hard copies into the target networks.
+      target_period: updates between hard copies into the target networks (target_tau = 0).
+      target_tau: > 0: soft (Polyak) target updates, target += tau * (online - target) after
+        every update, instead of the hard copies.
+      grad_clip: > 0: clip the gradient to this global norm before Adam (0: no clipping).
       option_hold: N, steps a behavior option is held (N-step option return, eq. 4).
       eval_every: chunks between held-out evaluations (0: only at the end).
       eval_cases: held-out cases per periodic evaluation.
@@ -155,6 +158,8 @@ class TrainConfig:
     gamma: float = 0.98
     huber_delta: float = 1.0
     target_period: int = 250
+    target_tau: float = 0.0
+    grad_clip: float = 0.0
     option_hold: int = 1
     eval_every: int = 0
     eval_cases: int = 100
@@ -186,6 +191,8 @@ class TrainConfig:
         check_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
         check_range(o, "gamma", self.gamma, 0.0, 1.0)
         check_range(o, "huber_delta", self.huber_delta, 0.0, low_open=True)
+        check_range(o, "target_tau", self.target_tau, 0.0, 1.0)
+        check_range(o, "grad_clip", self.grad_clip, 0.0)
         check_choice(o, "observation", self.observation, ("paper", "extended"))
         check_range(o, "reward_scale", self.reward_scale, 0.0, low_open=True)
         if isinstance(self.network, dict):

@@ -8,7 +8,9 @@ Credit assignment (DESIGN.md §4), pinned down by tests/train/test_hybrid_reward
 
   event                           active option        layer penalized
   collision                       proactive            behavior
-  collision                       conservative         throttle
+  collision                       conservative         throttle (and behavior, scaled by
+                                                       `conservative_collision_share`, 0 by
+                                                       default)
   timeout                         conservative         behavior
   timeout                         proactive            throttle
   off-road, lane-centre deviation any                  steering
@@ -56,7 +58,8 @@ def reward_terms(info, option, w):
         "behavior": {
             "time": -shaping["time"] + zero,
             "success": success + zero,
-            "collision": jnp.where(proactive, -collision, 0.0),
+            "collision": jnp.where(proactive, -collision,
+                                   -w.conservative_collision_share * collision),
             "timeout": jnp.where(proactive, 0.0, -timeout),
             "unsafe": -shaping["unsafe"] + zero,
         },

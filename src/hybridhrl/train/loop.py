@@ -108,6 +108,13 @@ def _select(tree_a, tree_b, pred):
     return jax.tree_util.tree_map(lambda a, b: jnp.where(pred, a, b), tree_a, tree_b)
 
 
+def _polyak(online, target, tau):
+    """target + tau * (online - target) on the array leaves."""
+    new, static = eqx.partition(online, eqx.is_array)
+    old, _ = eqx.partition(target, eqx.is_array)
+    return eqx.combine(optax.incremental_update(new, old, tau), static)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Trainer:
     """Everything static about one training run, and its pure functions."""
@@ -123,7 +130,9 @@ class Trainer:
         object.__setattr__(self, "spec", agent_spec(c, env.observation_size))
         object.__setattr__(self, "thresholds", rule_thresholds(c.scenario))
         object.__setattr__(self, "ctrl", ControllerParams())
-        object.__setattr__(self, "optimizer", optax.adam(c.learning_rate))
+        adam = optax.adam(c.learning_rate)
+        object.__setattr__(self, "optimizer", adam if c.grad_clip <= 0 else optax.chain(
+            optax.clip_by_global_norm(c.grad_clip), adam))
         object.__setattr__(self, "chunk", jax.jit(jax.vmap(self._chunk)))
         object.__setattr__(self, "init", jax.jit(jax.vmap(self._init)))
 
@@ -341,7 +350,10 @@ class Trainer:
                                                eqx.filter(state.nets, eqx.is_array))
         nets = eqx.apply_updates(state.nets, upd)
         updates = state.updates + 1
-        target = _select(nets, state.target, updates % c.target_period == 0)
+        if c.target_tau > 0:  # Polyak averaging every update
+            target = _polyak(nets, state.target, c.target_tau)
+        else:  # hard copy every target_period updates
+            target = _select(nets, state.target, updates % c.target_period == 0)
         return dataclasses.replace(state, nets=nets, target=target, opt_state=opt_state,
                                    updates=updates), aux
 
