@@ -1,0 +1,109 @@
+"""Results table over training runs: mean ± spread over seeds, in the paper's column order.
+
+    python -m hybridhrl.evaluate.results runs/lt_hybrid2 runs/gs_hybrid3 [--rule rule.json]
+
+Each run folder is the `--out` of `hybridhrl train` (its `summary.json` holds the final
+500-case evaluation of every seed); `--rule` adds evaluation JSONs of `hybridhrl evaluate`
+(one policy, no spread). Rows are grouped by scenario; every cell is `mean ± std` over the
+seeds (population std, as in `summary.json`), rates in percent; `wall/seed` is the training
+wall-clock divided by the number of seeds trained side by side.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from hybridhrl.evaluate.tables import COLUMNS
+
+
+def _load(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: not a readable JSON file ({err})") from None
+
+
+
+def run_row(folder: str | Path) -> dict:
+    """One training run: {scenario, label, seeds, wall_per_seed, metrics: {key: (mean, std)}}."""
+    folder = Path(folder)
+    summary = _load(folder / "summary.json")
+    final = summary.get("final_eval")
+    if not final:
+        raise ValueError(f"{folder}/summary.json has no final_eval (run trained with --no-eval "
+                         "or not finished)")
+    cfg = summary["config"]
+    seeds = int(cfg["num_seeds"])
+    steps = int(summary.get("steps_per_env", cfg["total_steps"]))
+    return {
+        "scenario": cfg["scenario"],
+        "label": f"{cfg['agent']} ({steps // 1000}k steps/env)",
+        "seeds": seeds,
+        "wall_per_seed": float(summary["wall_s"]) / seeds,
+        "metrics": {k: (float(v["mean"]), float(v["std"])) for k, v in final.items()},
+    }
+
+
+def eval_rows(path: str | Path) -> list[dict]:
+    """The rows of an evaluation JSON (`hybridhrl evaluate --out`: one result, or
+    {"results": [...]} for several scenarios), without spread."""
+    doc = _load(Path(path))
+    docs = doc.get("results", [doc])
+    return [{"scenario": d["scenario"], "label": str(d["policy"]), "seeds": 1,
+             "wall_per_seed": None,
+             "metrics": {k: (float(v), 0.0) for k, v in d["metrics"].items()}} for d in docs]
+
+
+def _cell(mean_std, kind: str, spread: bool) -> str:
+    if mean_std is None:
+        return "-"
+    m, s = mean_std
+    if kind == "rate":
+        m, s, fmt = 100.0 * m, 100.0 * s, "{:.1f}"
+    elif kind == "step":
+        fmt = "{:.0f}"
+    else:
+        fmt = "{:.1f}"
+    return fmt.format(m) + (" ± " + fmt.format(s) if spread else "")
+
+
+def markdown(rows: list[dict]) -> str:
+    """Markdown tables, one per scenario, columns as the paper's tables plus seeds and wall."""
+    out = []
+    for scenario in sorted({r["scenario"] for r in rows}):
+        head = (["policy", "seeds"] + [name + (" [%]" if kind == "rate" else "")
+                                       for _, name, kind in COLUMNS] + ["wall/seed [s]"])
+        out += [f"**{scenario}**", "", "| " + " | ".join(head) + " |",
+                "|---|" + "---:|" * (len(head) - 1)]
+        for r in (r for r in rows if r["scenario"] == scenario):
+            spread = r["seeds"] > 1
+            cells = [_cell(r["metrics"].get(k), kind, spread) for k, _, kind in COLUMNS]
+            wall = "-" if r["wall_per_seed"] is None else f"{r['wall_per_seed']:.0f}"
+            out.append("| " + " | ".join([r["label"], str(r["seeds"])] + cells + [wall]) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hybridhrl.evaluate.results",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="*", help="training output folders (with summary.json)")
+    ap.add_argument("--rule", action="append", default=[], metavar="JSON",
+                    help="an evaluation JSON of `hybridhrl evaluate` (repeatable)")
+    args = ap.parse_args(argv)
+    if not args.runs and not args.rule:
+        ap.error("give at least one run folder or --rule JSON")
+    try:
+        rows = [r for p in args.rule for r in eval_rows(p)] + [run_row(f) for f in args.runs]
+    except (ValueError, KeyError, TypeError) as err:
+        print(f"results: error: {err}", file=sys.stderr)
+        return 2
+    print(markdown(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

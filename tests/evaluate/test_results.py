@@ -1,0 +1,40 @@
+"""The results table over training runs and evaluation JSONs."""
+
+from __future__ import annotations
+
+import json
+
+from hybridhrl.evaluate.results import main, markdown, run_row
+
+
+def _summary(tmp_path, name="run"):
+    folder = tmp_path / name
+    folder.mkdir()
+    final = {"success": {"mean": 0.6, "std": 0.05, "per_seed": [0.55, 0.65]},
+             "collision": {"mean": 0.3, "std": 0.1, "per_seed": [0.2, 0.4]},
+             "steps": {"mean": 101.4, "std": 3.0, "per_seed": [98.4, 104.4]}}
+    doc = {"config": {"scenario": "left_turn", "agent": "hybrid2", "num_seeds": 2,
+                      "total_steps": 80000},
+           "wall_s": 300.0, "steps_per_env": 80000, "final_eval": final}
+    (folder / "summary.json").write_text(json.dumps(doc))
+    return folder
+
+
+def test_run_row_and_markdown(tmp_path):
+    row = run_row(_summary(tmp_path))
+    assert row["label"] == "hybrid2 (80k steps/env)" and row["wall_per_seed"] == 150.0
+    text = markdown([row])
+    line = [ln for ln in text.splitlines() if ln.startswith("| hybrid2")][0]
+    assert "60.0 ± 5.0" in line and "30.0 ± 10.0" in line and "101 ± 3" in line
+    assert "| 150 |" in line and "**left_turn**" in text
+
+
+def test_cli_mixes_runs_and_rule_and_refuses_bad_input(tmp_path, capsys):
+    rule = tmp_path / "rule.json"
+    rule.write_text(json.dumps({"results": [
+        {"scenario": "left_turn", "policy": "rule", "metrics": {"success": 0.476}}]}))
+    assert main([str(_summary(tmp_path)), "--rule", str(rule)]) == 0
+    out = capsys.readouterr().out
+    assert "| rule | 1 |" in out and "47.6 |" in out
+    assert main([str(tmp_path / "missing")]) == 2
+    assert "missing/summary.json" in capsys.readouterr().err
