@@ -117,3 +117,15 @@ def test_conservative_collision_share_also_charges_behavior(share):
 def test_conservative_collision_share_out_of_range_is_refused():
     with pytest.raises(ValueError, match="conservative_collision_share"):
         RewardParams(conservative_collision_share=1.5)
+
+
+@pytest.mark.parametrize("share", [0.0, 0.5, 1.0])
+def test_proactive_collision_share_also_charges_the_action_layer(share):
+    w = RewardParams(collision_penalty=50.0, time_penalty=0.2, unsafe_penalty=0.3,
+                     proactive_collision_share=share)
+    r = {k: float(v) for k, v in hybrid_reward(info(collision=True), jnp.int32(PROACTIVE),
+                                                w).items()}
+    assert r == approx({"behavior": -T - 50, "throttle": -T - share * 50, "steering": -T})
+    # The trajectory layer takes the action-layer terms, so it pays the share too.
+    traj = float(trajectory_reward(info(collision=True), jnp.int32(PROACTIVE), w))
+    assert traj == pytest.approx(-T - share * 50, abs=1e-5)

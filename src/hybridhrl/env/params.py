@@ -57,12 +57,16 @@ class RewardParams(eqx.Module):
     # when the conservative option (WAIT / FOLLOW) was active. 0 is DESIGN.md's table (the
     # action layer alone pays); see hybridhrl.train.hybrid_reward.
     conservative_collision_share: float = 0.0
+    # Hybrid reward only: share of the collision penalty also charged to the action layer
+    # (throttle; the three-layer trajectory layer) when the proactive option (GO /
+    # LANE_CHANGE) was active. 0 is DESIGN.md's table (behavior alone pays).
+    proactive_collision_share: float = 0.0
 
     def __check_init__(self):
         for f in dataclasses.fields(self):
             check_range("RewardParams", f.name, getattr(self, f.name), 0.0)
-        check_range("RewardParams", "conservative_collision_share",
-                    self.conservative_collision_share, 0.0, 1.0)
+        for name in ("conservative_collision_share", "proactive_collision_share"):
+            check_range("RewardParams", name, getattr(self, name), 0.0, 1.0)
 
 
 class EnvParams(eqx.Module):

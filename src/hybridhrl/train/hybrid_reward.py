@@ -7,7 +7,9 @@ Options are indexed the same way in both scenarios (see `hybridhrl.agents.option
 Credit assignment (DESIGN.md §4), pinned down by tests/train/test_hybrid_reward.py:
 
   event                           active option        layer penalized
-  collision                       proactive            behavior
+  collision                       proactive            behavior (and throttle, scaled by
+                                                       `proactive_collision_share`, 0 by
+                                                       default)
   collision                       conservative         throttle (and behavior, scaled by
                                                        `conservative_collision_share`, 0 by
                                                        default)
@@ -66,7 +68,8 @@ def reward_terms(info, option, w):
         "throttle": {
             "time": -shaping["time"] + zero,
             "success": success + zero,
-            "collision": jnp.where(proactive, 0.0, -collision),
+            "collision": jnp.where(proactive, -w.proactive_collision_share * collision,
+                                   -collision),
             "timeout": jnp.where(proactive, -timeout, 0.0),
             "jerk": -shaping["jerk_long"] + zero,
         },
