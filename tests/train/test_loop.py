@@ -124,7 +124,7 @@ def test_polyak_target_moves_tau_of_the_way():
 
 def test_soft_targets_and_clipping_train(tiny):
     # Soft targets: after an update the target differs from both its start and the online net.
-    trainer = make_train(tiny.replace(target_tau=0.5, grad_clip=1.0))
+    trainer = make_train(tiny.replace(target_tau=0.5, grad_clip=1.0, lr_end_factor=0.1))
     s0 = trainer.init(seed_keys(4, 2))
     s, m = trainer.chunk(s0)
     assert np.isfinite(np.asarray(m["loss_b"])).all()
@@ -132,3 +132,13 @@ def test_soft_targets_and_clipping_train(tiny):
     wt = np.asarray(s.target.behavior.mlp.layers[0].weight)
     wo = np.asarray(s.nets.behavior.mlp.layers[0].weight)
     assert not np.allclose(wt, w0) and not np.allclose(wt, wo)
+
+
+def test_demo_margin_loss_trains_and_flags_rule_transitions(tiny):
+    trainer = make_train(tiny.replace(demo_margin_weight=1.0))
+    s, m = trainer.chunk(trainer.init(seed_keys(5, 2)))
+    assert np.isfinite(np.asarray(m["loss_b"])).all()
+    demo = np.asarray(s.replay.data["demo"])[:, :8]
+    assert set(np.unique(demo)) <= {0.0, 1.0}
+    # The first period explores (the rule drives): its transitions are demonstrations.
+    assert demo.max() == 1.0

@@ -47,3 +47,15 @@ def test_n_step_return():
     g, d = n_step_return(jnp.array([1.0, 2.0, 3.0]), jnp.array([0.5, 0.5, 0.5]))
     assert float(g) == pytest.approx(1.0 + 0.5 * 2.0 + 0.25 * 3.0)
     assert float(d) == pytest.approx(0.125)
+
+
+def test_large_margin_loss_against_hand_computed_values():
+    import numpy as np
+
+    from hybridhrl.train.losses import large_margin_loss
+
+    q = jnp.array([[1.0, 2.0, 0.5], [3.0, 0.0, 0.0], [1.0, 1.5, 0.0]])
+    a = jnp.array([0, 0, 1])
+    # Row 0: max(1, 2 + .8, .5 + .8) - 1 = 1.8. Row 1: the demo leads by > margin -> 0.
+    # Row 2: max(1 + .8, 1.5, .8) - 1.5 = 0.3 (leads, but by less than the margin).
+    np.testing.assert_allclose(large_margin_loss(q, a, 0.8), [1.8, 0.0, 0.3], atol=1e-6)

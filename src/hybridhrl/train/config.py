@@ -121,11 +121,18 @@ class TrainConfig:
       warmup_steps: iterations before the first update.
       updates_per_step: gradient updates per iteration.
       learning_rate: Adam step size.
+      lr_end_factor: the step size decays linearly to learning_rate * lr_end_factor over the
+        run's updates (1: constant).
       gamma: discount per step.
       huber_delta: Huber loss threshold.
       target_period: updates between hard copies into the target networks (target_tau = 0).
       target_tau: > 0: soft (Polyak) target updates, target += tau * (online - target) after
         every update, instead of the hard copies.
+      demo_margin_weight: > 0: add the DQfD large-margin loss (Hester et al. 2018) on the
+        transitions whose decision came from the rule (the heuristic exploration), with this
+        weight, to every layer: unvisited actions stop looking better than the rule's. 0 is
+        the paper's plain Double DQN.
+      demo_margin: the margin of that loss (in scaled reward units).
       grad_clip: > 0: clip the gradient to this global norm before Adam (0: no clipping).
       option_hold: N, steps a behavior option is held (N-step option return, eq. 4).
       eval_every: chunks between held-out evaluations (0: only at the end).
@@ -155,11 +162,14 @@ class TrainConfig:
     warmup_steps: int = 50
     updates_per_step: int = 1
     learning_rate: float = 1e-3
+    lr_end_factor: float = 1.0
     gamma: float = 0.98
     huber_delta: float = 1.0
     target_period: int = 250
     target_tau: float = 0.0
     grad_clip: float = 0.0
+    demo_margin_weight: float = 0.0
+    demo_margin: float = 0.8
     option_hold: int = 1
     eval_every: int = 0
     eval_cases: int = 100
@@ -192,7 +202,10 @@ class TrainConfig:
         check_range(o, "gamma", self.gamma, 0.0, 1.0)
         check_range(o, "huber_delta", self.huber_delta, 0.0, low_open=True)
         check_range(o, "target_tau", self.target_tau, 0.0, 1.0)
+        check_range(o, "lr_end_factor", self.lr_end_factor, 0.0, 1.0)
         check_range(o, "grad_clip", self.grad_clip, 0.0)
+        check_range(o, "demo_margin_weight", self.demo_margin_weight, 0.0)
+        check_range(o, "demo_margin", self.demo_margin, 0.0)
         check_choice(o, "observation", self.observation, ("paper", "extended"))
         check_range(o, "reward_scale", self.reward_scale, 0.0, low_open=True)
         if isinstance(self.network, dict):

@@ -52,7 +52,7 @@ from hybridhrl.env import AutoReset, IntersectionEnv, default_params
 from hybridhrl.train import exploration as ex
 from hybridhrl.train.config import TrainConfig
 from hybridhrl.train.hybrid_reward import hybrid_reward, trajectory_reward
-from hybridhrl.train.losses import double_q_learning, huber_loss
+from hybridhrl.train.losses import double_q_learning, huber_loss, large_margin_loss
 from hybridhrl.train.replay import Replay, add_batch, init_replay, sample
 
 OUTCOMES = ("success", "collision", "off_road", "timeout")
@@ -130,7 +130,10 @@ class Trainer:
         object.__setattr__(self, "spec", agent_spec(c, env.observation_size))
         object.__setattr__(self, "thresholds", rule_thresholds(c.scenario))
         object.__setattr__(self, "ctrl", ControllerParams())
-        adam = optax.adam(c.learning_rate)
+        total_updates = max(1, (c.total_steps - c.warmup_steps) * c.updates_per_step)
+        lr = c.learning_rate if c.lr_end_factor == 1.0 else optax.linear_schedule(
+            c.learning_rate, c.learning_rate * c.lr_end_factor, total_updates)
+        adam = optax.adam(lr)
         object.__setattr__(self, "optimizer", adam if c.grad_clip <= 0 else optax.chain(
             optax.clip_by_global_norm(c.grad_clip), adam))
         object.__setattr__(self, "chunk", jax.jit(jax.vmap(self._chunk)))
@@ -151,7 +154,8 @@ class Trainer:
         obs = jnp.zeros((d,), jnp.float32)
         return {"obs": obs, "option": i, "throttle": i, "steer": i, "waypoint": i,
                 "r_b": f, "r_t": f, "r_s": f, "r_p": f, "r": f, "next_obs": obs,
-                "terminated": f, "b_obs": obs, "r_bn": f, "disc_bn": f, "valid_b": f}
+                "terminated": f, "b_obs": obs, "r_bn": f, "disc_bn": f, "valid_b": f,
+                "demo": f}
 
     def _init(self, key) -> TrainState:
         c = self.config
@@ -199,7 +203,8 @@ class Trainer:
     def _act_one(self, key, nets, slot_obs, env_state, held, left, rule_state, explore,
                  epsilon, step):
         """Exploration-aware decision for one env. Returns (Decision, held, left, new_option,
-        rule_state)."""
+        rule_state, demo): demo is True when the rule chose (the transition is a
+        demonstration for the large-margin loss)."""
         c, spec = self.config, self.spec
         e = c.exploration
         k_mix, k_th, k_low, k_eg1, k_eg2, k_eg3 = jax.random.split(key, 6)
@@ -211,7 +216,7 @@ class Trainer:
                                   spec.num_joint, eps)
             d = Decision(option=jnp.int32(NO_OPTION), throttle=j // spec.steer_bins,
                          steer=j % spec.steer_bins, waypoint=jnp.int32(0))
-            return d, held, left, jnp.bool_(True), rule_state
+            return d, held, left, jnp.bool_(True), rule_state, jnp.bool_(False)
         fresh_g = greedy_option(nets, slot_obs)
         if not c.heuristic:
             eps = ex.linear_epsilon(step, e.greedy_eps_start, e.greedy_eps_end,
@@ -228,7 +233,7 @@ class Trainer:
                 d = Decision(option=option, throttle=d.throttle, steer=d.steer,
                              waypoint=ex.epsilon_greedy(k_eg2, d.waypoint, spec.num_waypoints,
                                                         eps))
-            return d, option, left, new, rule_state
+            return d, option, left, new, rule_state, jnp.bool_(False)
         use_rule, noise = ex.heuristic_mix(k_mix, explore, epsilon, e.reading)
         th = _select(ex.perturb_thresholds(k_th, self.thresholds, e.threshold_noise),
                      self.thresholds, noise)
@@ -237,7 +242,7 @@ class Trainer:
         option, left, new = hold_option(spec, held, left, fresh)
         d_g = greedy_low(spec, nets, slot_obs, option)
         d_r = self._rule_decision(k_low, noise, option, rule_state, env_state)
-        return _select(d_r, d_g, use_rule), option, left, new, rule_state
+        return _select(d_r, d_g, use_rule), option, left, new, rule_state, use_rule
 
     # ------------------------------------------------------------------ one iteration
     def _env_step(self, key, nets, slots: Slots, explore_state: ex.ExploreState, step):
@@ -246,7 +251,7 @@ class Trainer:
         k_act, k_env = jax.random.split(key)
         act_keys = jax.random.split(k_act, b)
         env_keys = jax.random.split(k_env, b)
-        d, held, left, new, rule_state = jax.vmap(
+        d, held, left, new, rule_state, demo = jax.vmap(
             self._act_one, (0, None, 0, 0, 0, 0, 0, 0, None, None))(
             act_keys, nets, slots.obs, slots.env_state, slots.held, slots.left,
             slots.rule_state, slots.explore, explore_state.epsilon, step)
@@ -276,7 +281,7 @@ class Trainer:
             "r_t": k * hr["throttle"], "r_s": k * hr["steering"], "r_p": k * r_p, "r": k * r,
             "next_obs": info["final_obs"], "terminated": termf, "b_obs": b_obs,
             "r_bn": k * b_acc, "disc_bn": b_disc * (1.0 - termf),
-            "valid_b": option_ends.astype(jnp.float32),
+            "valid_b": option_ends.astype(jnp.float32), "demo": demo.astype(jnp.float32),
         }
         ep_return = slots.ep_return + r
         ep_layers = slots.ep_layers + layers
@@ -324,6 +329,11 @@ class Trainer:
                                  jax.vmap(target.behavior)(s2), q_b_next)
         vb = batch["valid_b"]
         loss_b = (vb * hub(td_b)).sum() / jnp.maximum(vb.sum(), 1.0)
+        lam, demo = c.demo_margin_weight, batch["demo"]
+        if lam > 0:  # DQfD large margin on the rule's options (valid option ends only)
+            m_b = large_margin_loss(jax.vmap(nets.behavior)(batch["b_obs"]), batch["option"],
+                                    c.demo_margin)
+            loss_b = loss_b + lam * (vb * demo * m_b).sum() / jnp.maximum(vb.sum(), 1.0)
         b_next = jax.lax.stop_gradient(jnp.argmax(q_b_next, axis=-1))
         b = batch["option"]
 
@@ -332,7 +342,10 @@ class Trainer:
             q_tm1 = jax.vmap(net)(s, b)
             td = double_q_learning(q_tm1, a, r, disc, jax.vmap(tgt)(s2, b_next),
                                    jax.vmap(net)(s2, b_next))
-            return hub(td).mean()
+            loss = hub(td).mean()
+            if lam > 0:  # DQfD large margin on the rule's actions
+                loss = loss + lam * (demo * large_margin_loss(q_tm1, a, c.demo_margin)).mean()
+            return loss
 
         if spec.architecture == "hybrid2":
             loss_t = layer("throttle", batch["throttle"], batch["r_t"])

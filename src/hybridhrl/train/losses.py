@@ -42,3 +42,13 @@ def n_step_return(rewards, discounts):
     """
     cum = jnp.concatenate([jnp.ones((1,), discounts.dtype), jnp.cumprod(discounts)[:-1]])
     return jnp.sum(cum * rewards), jnp.prod(discounts)
+
+
+def large_margin_loss(q, a_demo, margin: float):
+    """Supervised large-margin loss of DQfD (Hester et al. 2018), shape (...):
+    max_a [q[a] + margin * (a != a_demo)] - q[a_demo], >= 0 and 0 once the demonstrated
+    action leads every other by `margin`. `q` (..., A), `a_demo` int (...)."""
+    a_demo = jnp.asarray(a_demo)
+    others = margin * (jnp.arange(q.shape[-1]) != a_demo[..., None])
+    q_demo = jnp.take_along_axis(q, a_demo[..., None], axis=-1)[..., 0]
+    return jnp.max(q + others, axis=-1) - q_demo
