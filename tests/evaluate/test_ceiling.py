@@ -1,0 +1,25 @@
+"""The rule-family ceiling: per-case oracle over the threshold grid."""
+
+from __future__ import annotations
+
+from hybridhrl.env.params import default_params
+from hybridhrl.evaluate.ceiling import main, rule_ceiling
+
+
+def test_oracle_is_at_least_every_single_setting():
+    params = default_params("go_straight", max_steps=120)  # short episodes: a fast test
+    grid = {"gs_gap_ahead": (1.0, 10.0), "gs_gap_behind": (1.0,), "gs_behind_time": (0.0,)}
+    res = rule_ceiling("go_straight", params, episodes=12, grid=grid)
+    assert len(res["points"]) == 2 and res["any_success"] > 0
+    singles = [p["success"] for p in res["points"]]
+    assert res["best_single"] == max(singles)
+    assert max(singles) <= res["any_success"] <= min(1.0, sum(singles))
+    assert 0.0 < res["hard_share"] < 1.0 and res["hard_any_success"] is not None
+    assert res["best_thresholds"]["gs_gap_ahead"] in (1.0, 10.0)
+
+
+def test_cli_refuses_bad_input(capsys):
+    assert main(["--scenario", "roundabout"]) == 2
+    assert "scenario" in capsys.readouterr().err
+    assert main(["--episodes", "0"]) == 2
+    assert "--episodes" in capsys.readouterr().err
