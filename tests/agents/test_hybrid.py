@@ -91,3 +91,30 @@ def test_rollout_with_harness(scene):
     pol = HybridPolicy(nets=init_networks(jax.random.PRNGKey(4), s), spec=s)
     rec, _ = rollout.rollout(env, pol, params, rollout.case_keys(episodes=3))
     assert rec.steps.shape == (3,) and bool(jnp.all(rec.steps >= 1))
+
+
+def test_stopping_rule_caps_the_throttle_under_wait_only(scene):
+    from hybridhrl.agents.hybrid import Decision, decision_action
+    from hybridhrl.agents.pid import ControllerParams
+    from hybridhrl.agents.rule import option_action
+
+    env, params, obs, state = scene
+    ctrl = ControllerParams()
+    # The ego at 8 m/s on its approach: WAIT's controller does not accelerate.
+    fast = eqx.tree_at(lambda s: s.ego.speed, state, jnp.float32(8.0))
+    cap = float(option_action("left_turn", 0, fast, params, ctrl)[0])
+    full = jnp.int32(8)  # the largest throttle bin (+1)
+    on, off = spec("hybrid2", stopping_rule=True), spec("hybrid2")
+    for option, capped in ((0, True), (1, False)):
+        d = Decision(option=jnp.int32(option), throttle=full, steer=jnp.int32(4),
+                     waypoint=jnp.int32(0))
+        a_on = decision_action(on, d, fast, params, ctrl)
+        a_off = decision_action(off, d, fast, params, ctrl)
+        assert float(a_off[0]) == 1.0
+        assert float(a_on[0]) == pytest.approx(min(1.0, cap) if capped else 1.0)
+        assert float(a_on[1]) == float(a_off[1])  # steering untouched
+    assert cap < 1.0  # WAIT at speed does not accelerate
+    # A braking bin is never raised by the cap.
+    d = Decision(option=jnp.int32(0), throttle=jnp.int32(0), steer=jnp.int32(4),
+                 waypoint=jnp.int32(0))
+    assert float(decision_action(on, d, fast, params, ctrl)[0]) == -1.0

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 
 from hybridhrl.agents.base import NO_OPTION, make_output
 from hybridhrl.agents.networks import OptionQNetwork, QNetwork, bin_values
-from hybridhrl.agents.options import NUM_OPTIONS
+from hybridhrl.agents.options import CONSERVATIVE, NUM_OPTIONS
 from hybridhrl.agents.pid import ControllerParams
 from hybridhrl.agents.waypoints import (
     WaypointGrid,
@@ -44,6 +44,9 @@ class AgentSpec:
     steer_bins: int = 9
     grid: WaypointGrid = WaypointGrid()
     option_hold: int = 1
+    # Two-layer only: the conservative option's stopping rule binds the learned throttle
+    # (see `decision_action`).
+    stopping_rule: bool = False
 
     def __post_init__(self):
         if self.architecture not in ARCHITECTURES:
@@ -121,11 +124,22 @@ def greedy_low(spec: AgentSpec, nets, obs, option) -> Decision:
 
 
 def decision_action(spec: AgentSpec, d: Decision, env_state, env_params, ctrl):
-    """Continuous action (2,) of a decision; the three-layer agent runs its PID layer."""
+    """Continuous action (2,) of a decision; the three-layer agent runs its PID layer.
+
+    With `spec.stopping_rule` (two-layer), the throttle under the conservative option is at
+    most the option controller's: WAIT still holds at its stopping point and FOLLOW keeps its
+    car-following gap, whatever bin the throttle layer picks (it may brake harder). The
+    three-layer agent gets this from its waypoints, whose speeds scale the option's profile.
+    """
     if spec.architecture == "hybrid3":
         cands = waypoint_targets(spec.scenario, d.option, env_state, env_params, spec.grid)
         return waypoint_action(env_state, env_params, cands[d.waypoint], ctrl)
     t = bin_values(spec.throttle_bins)[d.throttle]
+    if spec.stopping_rule and spec.architecture == "hybrid2":
+        from hybridhrl.agents.rule import option_action  # noqa: PLC0415  (rule imports us not)
+
+        cap = option_action(spec.scenario, CONSERVATIVE, env_state, env_params, ctrl)[0]
+        t = jnp.where(d.option == CONSERVATIVE, jnp.minimum(t, cap), t)
     s = bin_values(spec.steer_bins)[d.steer]
     return jnp.stack([t, s]).astype(jnp.float32)
 

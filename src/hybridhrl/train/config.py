@@ -135,6 +135,9 @@ class TrainConfig:
       demo_margin: the margin of that loss (in scaled reward units).
       grad_clip: > 0: clip the gradient to this global norm before Adam (0: no clipping).
       option_hold: N, steps a behavior option is held (N-step option return, eq. 4).
+      stopping_rule: two-layer agents: under the conservative option (WAIT / FOLLOW) the
+        learned throttle is capped by that option's controller, so WAIT holds at the stop line
+        (DESIGN.md §3: each option has a stopping rule); the throttle layer may still brake.
       eval_every: chunks between held-out evaluations (0: only at the end).
       eval_cases: held-out cases per periodic evaluation.
       eval_seed: PRNG seed of the held-out cases of the periodic evaluation.
@@ -171,6 +174,7 @@ class TrainConfig:
     demo_margin_weight: float = 0.0
     demo_margin: float = 0.8
     option_hold: int = 1
+    stopping_rule: bool = False
     eval_every: int = 0
     eval_cases: int = 100
     eval_seed: int = 12345
@@ -198,6 +202,9 @@ class TrainConfig:
             if not isinstance(v, int) or isinstance(v, bool):
                 raise ValueError(f"{o}.{name} = {v!r} must be an integer in [{lo}, {hi}]")
             check_range(o, name, v, lo, hi)
+        for name in ("stopping_rule", "select_best"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{o}.{name} = {getattr(self, name)!r} must be true or false")
         check_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
         check_range(o, "gamma", self.gamma, 0.0, 1.0)
         check_range(o, "huber_delta", self.huber_delta, 0.0, low_open=True)
