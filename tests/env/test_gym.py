@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import hybridhrl  # noqa: F401  (registers the ids)
-from hybridhrl.env.gym import ACTION_LEVELS, ENV_IDS, HybridHRLEnv
+from hybridhrl.env.gym import ACTION_LEVELS, ENV_IDS, HybridHRLEnv, check_actions
 
 IDS = list(ENV_IDS)
 
@@ -128,6 +128,9 @@ def test_vector_env_matches_single_envs(level):
             obs, rew, term, trunc, info = env.step(acts[i])
             assert vterm[i] == term and vtrunc[i] == trunc
             np.testing.assert_allclose(vrew[i], rew, rtol=1e-5, atol=1e-4)
+            for key, value in info.items():  # events, signals, option, per-layer rewards
+                np.testing.assert_allclose(vinfo[key][i], value, rtol=1e-5, atol=1e-4,
+                                           err_msg=key)
             if term or trunc:
                 episodes_ended += 1
                 np.testing.assert_allclose(vinfo["final_obs"][i], obs, rtol=1e-5, atol=1e-5)
@@ -141,6 +144,62 @@ def test_vector_env_bad_actions():
     venv = gym.make_vec(IDS[0], num_envs=2, vectorization_mode="vector_entry_point",
                         action_level="discrete")
     venv.reset(seed=0)
-    for bad in (np.array([0, 999]), np.array([0]), np.array([0.5, 1.0])):
+    for bad in (np.array([0, 999]), np.array([0]), np.array([0.5, 1.0]), np.array([0, np.nan])):
         with pytest.raises(ValueError):
             venv.step(bad)
+    with pytest.raises(ValueError, match=r"actions\[1\] = 999 is out of range"):
+        venv.step(np.array([0, 999]))
+    venv.step(np.array([0.0, 3.0]))  # whole floats count as integers
+
+
+def test_vector_env_bad_continuous_actions():
+    venv = gym.make_vec(IDS[1], num_envs=3, vectorization_mode="vector_entry_point",
+                        action_level="continuous")
+    venv.reset(seed=0)
+    good = np.zeros((3, 2), np.float32)
+    for bad, message in ((np.zeros((3, 3)), "shape"), (np.zeros(2), "shape"),
+                         (np.where([[0, 0], [0, 1], [0, 0]], 1.5, good), r"actions\[1\].*range"),
+                         (np.where([[0, 0], [0, 0], [1, 0]], np.nan, good), r"actions\[2\].*NaN")):
+        with pytest.raises(ValueError, match=message):
+            venv.step(bad)
+    venv.step(good)
+
+
+def test_vector_env_outputs_types_and_final_obs():
+    """Numpy arrays of the documented dtypes; final_obs is zero where no episode ended."""
+    num = 4
+    venv = gym.make_vec(IDS[0], num_envs=num, vectorization_mode="vector_entry_point",
+                        action_level="continuous")
+    venv.reset(seed=1)
+    acts = np.tile(np.array([[1.0, -1.0]], np.float32), (num, 1))  # drives off the road
+    for _ in range(80):
+        obs, reward, term, trunc, info = venv.step(acts)
+        assert obs.shape == (num, venv.single_observation_space.shape[0])
+        assert obs.dtype == np.float32 and obs.flags.writeable
+        assert reward.shape == (num,) and term.dtype == bool and trunc.dtype == bool
+        for key in ("collision", "off_road", "timeout", "success", "stuck"):
+            assert info[key].dtype == bool and info[key].shape == (num,)
+        assert info["option"].dtype == np.int32
+        np.testing.assert_array_equal(info["_final_obs"], term | trunc)
+        assert not info["final_obs"][~(term | trunc)].any()
+        if (term | trunc).any():
+            assert info["final_obs"][term | trunc].any()
+            return
+    pytest.fail("full throttle and full right steering should end an episode in 8 s")
+
+
+@pytest.mark.parametrize("space", [gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32),
+                                   gym.spaces.Discrete(5)])
+def test_check_actions_one_env_is_a_batch_of_one(space):
+    """The single env's check and the vector env's check are one rule set."""
+    space.seed(0)
+    for _ in range(20):
+        action = space.sample()
+        one = check_actions(action, space)
+        batch = check_actions(np.asarray(action)[None], space, num_envs=1)
+        assert one.dtype == batch.dtype and one.shape == space.shape
+        np.testing.assert_array_equal(batch[0], one)
+    bad = np.array([2.0, 0.0]) if isinstance(space, gym.spaces.Box) else 5
+    for args in ((bad,), (np.asarray(bad)[None], 1)):
+        with pytest.raises(ValueError, match="out of range"):
+            check_actions(args[0], space, *args[1:])

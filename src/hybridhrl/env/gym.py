@@ -47,6 +47,54 @@ ACTION_TOLERANCE = 1e-6  # continuous actions may exceed [-1, 1] by this much (f
 _INFO_FLOAT_KEYS = ("jerk_long", "jerk_lat", "lane_deviation", "min_ttc", "speed", "accel",
                     "steer")
 _INFO_BOOL_KEYS = ("collision", "off_road", "timeout", "success", "stuck")
+_LAYER_KEYS = ("reward_behavior", "reward_throttle", "reward_steering")
+# Rows of the vector env's packed per-step outputs (one float32 and one bool matrix, (K, B)).
+_VEC_FLOAT_ROWS = ("reward",) + _INFO_FLOAT_KEYS + _LAYER_KEYS + ("option",)
+_VEC_BOOL_ROWS = ("terminated", "truncated") + _INFO_BOOL_KEYS
+
+
+def check_actions(actions, space: gym.Space, num_envs: int | None = None) -> np.ndarray:
+    """Validated actions as numpy, or ValueError when malformed, NaN or out of range.
+
+    One env (`num_envs` None): an action of `space`'s shape. A batch: `num_envs` of them along
+    a leading axis. Box actions come back as float32, Discrete ones as int32 (whole floats are
+    accepted as integers). The messages name the first offending sub-env of a batch.
+    """
+    one = num_envs is None
+    shape = space.shape if one else (num_envs, *space.shape)
+    name = "action" if one else "actions"
+
+    def first_bad(bad):
+        if one:
+            return f"action {arr.tolist()}"
+        i = int(np.argmax(bad.reshape(num_envs, -1).any(axis=1)))
+        return f"actions[{i}] = {arr[i].tolist()}"
+
+    if isinstance(space, gym.spaces.Box):
+        arr = np.asarray(actions)
+        if arr.dtype.kind != "f":
+            arr = arr.astype(np.float64)
+        if arr.shape != shape:
+            raise ValueError(f"{name} {'has' if one else 'have'} shape {arr.shape}; expected "
+                             f"{shape} (throttle/brake, steering)")
+        ok = np.abs(arr) <= 1.0 + ACTION_TOLERANCE  # False for NaN as well
+        if not ok.all():
+            if not np.isfinite(arr).all():
+                raise ValueError(f"{first_bad(~np.isfinite(arr))} contains NaN or inf")
+            raise ValueError(f"{first_bad(~ok)} is out of range; allowed [-1, 1]")
+        return arr.astype(np.float32)
+    arr = np.asarray(actions)
+    allowed = f"[0, {space.n - 1}]"
+    whole = arr.dtype.kind == "f" and bool(np.all(np.mod(arr, 1) == 0))  # NaN: not whole
+    if arr.shape != shape or not (arr.dtype.kind in "iu" or whole):
+        if one:
+            raise ValueError(f"action {actions!r} must be a single integer in {allowed}")
+        raise ValueError(f"actions must be {num_envs} integers in {allowed}, shape {shape}; "
+                         f"got shape {arr.shape}, dtype {arr.dtype}")
+    ok = (arr >= 0) & (arr < space.n)
+    if not ok.all():
+        raise ValueError(f"{first_bad(~ok)} is out of range; allowed {allowed}")
+    return arr.astype(np.int32)
 
 
 class _Core:
@@ -81,7 +129,8 @@ class _Core:
         self.reset_fn = jax.jit(self._reset)
         self.step_fn = jax.jit(self._step)
         self.v_reset_fn = jax.jit(jax.vmap(self._reset))
-        self.v_step_fn = jax.jit(self._step_batch)
+        # The keys and states are replaced every step: donating them lets XLA write in place.
+        self.v_step_fn = jax.jit(self._step_batch, donate_argnums=(0, 1))
 
     # ----------------------------------------------------------------- spaces
     def action_space(self) -> gym.Space:
@@ -96,31 +145,6 @@ class _Core:
     def observation_space(self) -> gym.Space:
         n = self.env.observation_size
         return gym.spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n,), dtype=np.float32)
-
-    def check_action(self, action, space: gym.Space):
-        """The action as a numpy array, or ValueError when it is malformed or out of range."""
-        if isinstance(space, gym.spaces.Box):
-            arr = np.asarray(action, dtype=np.float64)
-            if arr.shape != space.shape:
-                raise ValueError(f"action has shape {arr.shape}; expected {space.shape} "
-                                 "(throttle/brake, steering)")
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"action {arr.tolist()} contains NaN or inf")
-            if np.any(np.abs(arr) > 1.0 + ACTION_TOLERANCE):
-                raise ValueError(f"action {arr.tolist()} is out of range; allowed [-1, 1]")
-            return arr.astype(np.float32)
-        arr = np.asarray(action)
-        if arr.shape != () or not np.issubdtype(arr.dtype, np.integer):
-            whole_float = (arr.shape == () and np.issubdtype(arr.dtype, np.floating)
-                           and float(arr).is_integer())
-            if whole_float:
-                arr = arr.astype(np.int64)
-            else:
-                raise ValueError(f"action {action!r} must be a single integer in "
-                                 f"[0, {space.n - 1}]")
-        if not 0 <= int(arr) < space.n:
-            raise ValueError(f"action {int(arr)} is out of range; allowed [0, {space.n - 1}]")
-        return np.int32(arr)
 
     # ----------------------------------------------------------------- pure functions
     def _decode(self, action, state):
@@ -164,13 +188,22 @@ class _Core:
         return key, jnp.clip(obs, -OBS_BOUND, OBS_BOUND), state, reward, term, trunc, info
 
     def _step_batch(self, keys, states, actions):
-        """Batched step with SAME_STEP autoreset; resets only the sub-envs that ended."""
+        """Batched step with SAME_STEP autoreset; resets only the sub-envs that ended.
+
+        Returns (keys, states, obs (2, B, D) float32: [next obs, final obs (0 where the
+        episode goes on)], floats (len(_VEC_FLOAT_ROWS), B) float32, bools
+        (len(_VEC_BOOL_ROWS), B) bool). Packing keeps the device-to-host copies at three.
+        """
         keys, obs, states, reward, term, trunc, info = jax.vmap(self._step)(keys, states, actions)
-        info["final_obs"] = obs
+        done = term | trunc
+        final_obs = jnp.where(done[:, None], obs, 0.0)
         keys, obs, states = reset_where_done(
-            lambda k, rows: jax.vmap(self._reset)(k), term | trunc, keys, (keys, obs, states),
+            lambda k, rows: jax.vmap(self._reset)(k), done, keys, (keys, obs, states),
             max(1, -(-keys.shape[0] // 16)))
-        return keys, obs, states, reward, term, trunc, info
+        info = {**info, "reward": reward, "terminated": term, "truncated": trunc}
+        floats = jnp.stack([info[k].astype(jnp.float32) for k in _VEC_FLOAT_ROWS])
+        bools = jnp.stack([info[k] for k in _VEC_BOOL_ROWS])
+        return keys, states, jnp.stack([obs, final_obs]), floats, bools
 
 
 def _to_python_info(info) -> dict:
@@ -228,7 +261,7 @@ class HybridHRLEnv(gym.Env):
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        act = self._core.check_action(action, self.action_space)
+        act = check_actions(action, self.action_space)
         self._key, obs, self._state, reward, term, trunc, info = self._core.step_fn(
             self._key, self._state, act)
         return (np.asarray(obs), float(reward), bool(term), bool(trunc), _to_python_info(info))
@@ -276,41 +309,20 @@ class HybridHRLVectorEnv(VectorEnv):
         self._keys, obs, self._state = self._core.v_reset_fn(keys)
         return np.asarray(obs), {}
 
-    def _check_actions(self, actions):
-        arr = np.asarray(actions)
-        single = self.single_action_space
-        if isinstance(single, gym.spaces.Box):
-            expected = (self.num_envs, *single.shape)
-            if arr.shape != expected:
-                raise ValueError(f"actions have shape {arr.shape}; expected {expected}")
-            if not np.all(np.isfinite(arr)):
-                raise ValueError("actions contain NaN or inf")
-            if np.any(np.abs(arr) > 1.0 + ACTION_TOLERANCE):
-                raise ValueError("actions out of range; allowed [-1, 1]")
-            return arr.astype(np.float32)
-        if arr.shape != (self.num_envs,):
-            raise ValueError(f"actions have shape {arr.shape}; expected ({self.num_envs},)")
-        if not np.issubdtype(arr.dtype, np.integer):
-            if np.issubdtype(arr.dtype, np.floating) and np.all(np.mod(arr, 1) == 0):
-                arr = arr.astype(np.int64)
-            else:
-                raise ValueError(f"actions must be integers in [0, {single.n - 1}]")
-        if np.any((arr < 0) | (arr >= single.n)):
-            raise ValueError(f"actions out of range; allowed [0, {single.n - 1}]")
-        return arr.astype(np.int32)
-
     def step(self, actions):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        acts = self._check_actions(actions)
-        self._keys, obs, self._state, reward, term, trunc, info = self._core.v_step_fn(
-            self._keys, self._state, jnp.asarray(acts))
-        term, trunc = np.asarray(term), np.asarray(trunc)
-        infos = {k: np.asarray(v) for k, v in info.items()}
-        done = term | trunc
-        infos["final_obs"] = np.where(done[:, None], infos["final_obs"], 0.0).astype(np.float32)
-        infos["_final_obs"] = done
-        return np.asarray(obs), np.asarray(reward), term, trunc, infos
+        acts = check_actions(actions, self.single_action_space, self.num_envs)
+        self._keys, self._state, obs, floats, bools = self._core.v_step_fn(
+            self._keys, self._state, acts)
+        obs, floats, bools = (np.array(a) for a in jax.device_get((obs, floats, bools)))
+        infos = dict(zip(_VEC_FLOAT_ROWS, floats, strict=True))
+        infos.update(zip(_VEC_BOOL_ROWS, bools, strict=True))
+        reward, term, trunc = infos.pop("reward"), infos.pop("terminated"), infos.pop("truncated")
+        infos["option"] = infos["option"].astype(np.int32)
+        infos["final_obs"] = obs[1]
+        infos["_final_obs"] = term | trunc
+        return obs[0], reward, term, trunc, infos
 
     def render(self):
         if self.render_mode != "rgb_array" or self._state is None:

@@ -155,8 +155,23 @@ def make_layout(lane_width, arm_length, stop_line_gap=1.0) -> Layout:
 
 
 def jax_tree_take(routes: Routes, rid):
-    """Select route parameters for route ids `rid` (any shape)."""
-    return jax.tree_util.tree_map(lambda a: a[rid], routes)
+    """Select route parameters for route ids `rid` (any shape).
+
+    One row gather per dtype from the fields stacked into a (NUM_ROUTES, F) table, not one
+    gather per field: XLA:CPU runs a gather of scalars slowly (21 of them over the 12 vehicle
+    slots were about half of a batched env step), a gather of rows is a plain copy. The values
+    are the same either way.
+    """
+    leaves, treedef = jax.tree_util.tree_flatten(routes)
+    groups: dict = {}
+    for i, leaf in enumerate(leaves):
+        groups.setdefault(jnp.result_type(leaf), []).append(i)
+    out = [None] * len(leaves)
+    for idx in groups.values():
+        rows = jnp.stack([leaves[i] for i in idx], axis=-1)[rid]  # rid.shape + (F,)
+        for j, i in enumerate(idx):
+            out[i] = rows[..., j]
+    return jax.tree_util.tree_unflatten(treedef, out)
 
 
 def pose_on_route(routes: Routes, rid, s):
