@@ -138,6 +138,9 @@ class TrainConfig:
       stopping_rule: two-layer agents: under the conservative option (WAIT / FOLLOW) the
         learned throttle is capped by that option's controller, so WAIT holds at the stop line
         (DESIGN.md §3: each option has a stopping rule); the throttle layer may still brake.
+        On by default: without it the throttle layer, not the behavior layer, ends up deciding
+        when to go (left turn, paper preset, 3 seeds: 62.9 +- 5.4 % success without,
+        77.8 +- 0.8 % with).
       eval_every: chunks between held-out evaluations (0: only at the end).
       eval_cases: held-out cases per periodic evaluation.
       eval_seed: PRNG seed of the held-out cases of the periodic evaluation.
@@ -174,7 +177,7 @@ class TrainConfig:
     demo_margin_weight: float = 0.0
     demo_margin: float = 0.8
     option_hold: int = 1
-    stopping_rule: bool = False
+    stopping_rule: bool = True
     eval_every: int = 0
     eval_cases: int = 100
     eval_seed: int = 12345
