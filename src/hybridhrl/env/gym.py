@@ -83,6 +83,9 @@ def check_actions(actions, space: gym.Space, num_envs: int | None = None) -> np.
                 raise ValueError(f"{first_bad(~np.isfinite(arr))} contains NaN or inf")
             raise ValueError(f"{first_bad(~ok)} is out of range; allowed [-1, 1]")
         return arr.astype(np.float32)
+    scalar_int = isinstance(actions, (int, np.integer)) and not isinstance(actions, bool)
+    if one and scalar_int and 0 <= actions < space.n:  # the common case, no array work
+        return np.int32(actions)
     arr = np.asarray(actions)
     allowed = f"[0, {space.n - 1}]"
     whole = arr.dtype.kind == "f" and bool(np.all(np.mod(arr, 1) == 0))  # NaN: not whole
