@@ -27,8 +27,8 @@ def info(**kw):
     return {k: jnp.asarray(v) for k, v in base.items()}
 
 
-def rewards(option, **kw):
-    r = hybrid_reward(info(**kw), jnp.int32(option), W)
+def rewards(option, w=W, **kw):
+    r = hybrid_reward(info(**kw), jnp.int32(option), w)
     return {k: float(v) for k, v in r.items()}
 
 
@@ -100,32 +100,32 @@ def test_terms_sum_to_layer_rewards_and_batch():
     assert jnp.allclose(r["throttle"], jnp.array([-T - 50, -T, -T]))
 
 
+def _share_weights(**share):
+    return RewardParams(collision_penalty=50.0, time_penalty=0.2, unsafe_penalty=0.3, **share)
+
+
 @pytest.mark.parametrize("share", [0.0, 0.5, 1.0])
 def test_conservative_collision_share_also_charges_behavior(share):
-    w = RewardParams(collision_penalty=50.0, time_penalty=0.2, unsafe_penalty=0.3,
-                     conservative_collision_share=share)
-    r = {k: float(v) for k, v in hybrid_reward(info(collision=True), jnp.int32(CONSERVATIVE),
-                                                w).items()}
+    w = _share_weights(conservative_collision_share=share)
     # The action layer still pays in full; behavior pays the share on top.
-    assert r == approx({"behavior": -T - share * 50, "throttle": -T - 50, "steering": -T})
+    assert rewards(CONSERVATIVE, w, collision=True) == approx(
+        {"behavior": -T - share * 50, "throttle": -T - 50, "steering": -T})
     # A proactive collision is unchanged: behavior alone pays.
-    p = {k: float(v) for k, v in hybrid_reward(info(collision=True), jnp.int32(PROACTIVE),
-                                                w).items()}
-    assert p == approx({"behavior": -T - 50, "throttle": -T, "steering": -T})
-
-
-def test_conservative_collision_share_out_of_range_is_refused():
-    with pytest.raises(ValueError, match="conservative_collision_share"):
-        RewardParams(conservative_collision_share=1.5)
+    assert rewards(PROACTIVE, w, collision=True) == approx(
+        {"behavior": -T - 50, "throttle": -T, "steering": -T})
 
 
 @pytest.mark.parametrize("share", [0.0, 0.5, 1.0])
 def test_proactive_collision_share_also_charges_the_action_layer(share):
-    w = RewardParams(collision_penalty=50.0, time_penalty=0.2, unsafe_penalty=0.3,
-                     proactive_collision_share=share)
-    r = {k: float(v) for k, v in hybrid_reward(info(collision=True), jnp.int32(PROACTIVE),
-                                                w).items()}
-    assert r == approx({"behavior": -T - 50, "throttle": -T - share * 50, "steering": -T})
+    w = _share_weights(proactive_collision_share=share)
+    assert rewards(PROACTIVE, w, collision=True) == approx(
+        {"behavior": -T - 50, "throttle": -T - share * 50, "steering": -T})
     # The trajectory layer takes the action-layer terms, so it pays the share too.
     traj = float(trajectory_reward(info(collision=True), jnp.int32(PROACTIVE), w))
     assert traj == pytest.approx(-T - share * 50, abs=1e-5)
+
+
+@pytest.mark.parametrize("name", ["conservative_collision_share", "proactive_collision_share"])
+def test_collision_share_out_of_range_is_refused(name):
+    with pytest.raises(ValueError, match=name):
+        RewardParams(**{name: 1.5})

@@ -22,6 +22,7 @@ from hybridhrl.agents.base import NO_OPTION, make_output
 from hybridhrl.agents.networks import OptionQNetwork, QNetwork, bin_values
 from hybridhrl.agents.options import CONSERVATIVE, NUM_OPTIONS
 from hybridhrl.agents.pid import ControllerParams
+from hybridhrl.agents.rule import option_action
 from hybridhrl.agents.waypoints import (
     WaypointGrid,
     num_waypoints,
@@ -136,8 +137,6 @@ def decision_action(spec: AgentSpec, d: Decision, env_state, env_params, ctrl):
         return waypoint_action(env_state, env_params, cands[d.waypoint], ctrl)
     t = bin_values(spec.throttle_bins)[d.throttle]
     if spec.stopping_rule and spec.architecture == "hybrid2":
-        from hybridhrl.agents.rule import option_action  # noqa: PLC0415  (rule imports us not)
-
         cap = option_action(spec.scenario, CONSERVATIVE, env_state, env_params, ctrl)[0]
         t = jnp.where(d.option == CONSERVATIVE, jnp.minimum(t, cap), t)
     s = bin_values(spec.steer_bins)[d.steer]

@@ -40,14 +40,15 @@ def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
     env = IntersectionEnv(name)
     params = env.default_params if params is None else params
     keys = case_keys(seed, episodes)
-    solved, points, hard = [], [], None
+    solved, points = [], []
     for point in grid_points(GRIDS[name] if grid is None else grid):
         policy = RulePolicy(name, as_dynamic(dataclasses.replace(RuleThresholds(), **point)))
         rec, _ = rollout(env, policy, params, keys)
         ok = np.asarray(rec.outcome) == SUCCESS
         solved.append(ok)
         points.append({**point, "success": float(ok.mean())})
-        hard = np.asarray(rec.blocked_lane) == np.asarray(rec.start_lane)
+    # The cases (task facts) are the same for every point: the last record tells them.
+    hard = np.asarray(rec.blocked_lane) == np.asarray(rec.start_lane)
     solved = np.stack(solved)  # (points, episodes)
     best = int(np.argmax(solved.mean(axis=1)))
     any_ok = solved.any(axis=0)

@@ -26,7 +26,6 @@ def _load(path: Path) -> dict:
         raise ValueError(f"{path}: not a readable JSON file ({err})") from None
 
 
-
 def run_row(folder: str | Path) -> dict:
     """One training run: {scenario, label, seeds, wall_per_seed, metrics: {key: (mean, std)}}."""
     folder = Path(folder)
