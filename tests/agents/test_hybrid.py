@@ -118,3 +118,72 @@ def test_stopping_rule_caps_the_throttle_under_wait_only(scene):
     d = Decision(option=jnp.int32(0), throttle=jnp.int32(0), steer=jnp.int32(4),
                  waypoint=jnp.int32(0))
     assert float(decision_action(on, d, fast, params, ctrl)[0]) == -1.0
+
+
+def _on_turn(state, params, s_front, speed):
+    """`state` with the ego on its turn path, front bumper at arc length `s_front` [m]."""
+    from hybridhrl.agents.options import layout_of
+    from hybridhrl.scenarios.left_turn import EGO_ROUTE
+    from hybridhrl.sim.bicycle import make_ego
+    from hybridhrl.sim.layout import pose_on_route
+
+    layout = layout_of(params)
+    x, y, h = pose_on_route(layout.routes, jnp.int32(EGO_ROUTE),
+                            jnp.float32(s_front - 0.5 * params.ego.length))
+    return eqx.tree_at(lambda s: s.ego, state, make_ego(x, y, h, jnp.float32(speed)))
+
+
+def test_turn_is_committed_between_the_last_stopping_point_and_the_far_lane(scene):
+    from hybridhrl.agents import options
+    from hybridhrl.scenarios import left_turn as lt
+
+    _, params, _, state = scene
+    layout = options.layout_of(params)
+    s_line, s_box = (float(v) for v in options.wait_stop_points(layout))
+    far = float(lt.ego_conflict_s(layout, 1))
+    committed = lambda s, v: bool(options.committed(  # noqa: E731
+        "left_turn", _on_turn(state, params, s, v), params))
+    assert not committed(s_line - 10.0, 5.0)  # can stop at the stop line
+    assert not committed(s_box - 0.2, 0.0)  # standing at the in-box stopping point
+    assert committed(s_box + 2.0, 4.0)  # past every stopping point, inside the lanes
+    assert committed(s_box - 1.0, 8.0)  # too fast to stop at the box point (32 m/s^2)
+    beyond = far + params.ego.length + 0.5 * layout.lane_width + lt.CLEARED_MARGIN + 1.0
+    assert not committed(beyond, 6.0)  # the far oncoming lane is cleared
+    gs_env = IntersectionEnv("go_straight")
+    _, gs_state = gs_env.reset(jax.random.PRNGKey(0), gs_env.default_params)
+    assert not bool(options.committed("go_straight", gs_state, gs_env.default_params))
+
+
+def test_commit_rule_raises_the_learned_speed_only_while_committed(scene):
+    from hybridhrl.agents import options
+    from hybridhrl.agents.hybrid import Decision, decision_action
+    from hybridhrl.agents.pid import ControllerParams
+    from hybridhrl.agents.rule import option_action
+
+    _, params, _, state = scene
+    ctrl = ControllerParams()
+    s_box = float(options.wait_stop_points(options.layout_of(params))[1])
+    inside = _on_turn(state, params, s_box + 2.0, 2.0)  # committed, slower than GO's profile
+    before = _on_turn(state, params, s_box - 10.0, 2.0)
+    floor = float(option_action("left_turn", 1, inside, params, ctrl)[0])
+    assert floor > -1.0
+    brake = jnp.int32(0)  # the hardest braking bin (-1)
+    on, off = spec("hybrid2", commit_rule=True), spec("hybrid2")
+    for option in (0, 1):
+        d = Decision(option=jnp.int32(option), throttle=brake, steer=jnp.int32(4),
+                     waypoint=jnp.int32(0))
+        assert float(decision_action(off, d, inside, params, ctrl)[0]) == -1.0
+        assert float(decision_action(on, d, inside, params, ctrl)[0]) == pytest.approx(floor)
+        assert float(decision_action(on, d, before, params, ctrl)[0]) == -1.0
+    # A throttle above the floor is kept.
+    d = Decision(option=jnp.int32(1), throttle=jnp.int32(8), steer=jnp.int32(4),
+                 waypoint=jnp.int32(0))
+    assert float(decision_action(on, d, inside, params, ctrl)[0]) == 1.0
+    # Three-layer: the speed-0 waypoint is raised to GO's profile speed inside, kept before.
+    on3, off3 = spec("hybrid3", commit_rule=True), spec("hybrid3")
+    stop = jnp.int32(on3.grid.speed_levels.index(0.0))  # offset -1, speed factor 0
+    d = Decision(option=jnp.int32(1), throttle=jnp.int32(0), steer=jnp.int32(0), waypoint=stop)
+    assert float(decision_action(on3, d, inside, params, ctrl)[0]) > float(
+        decision_action(off3, d, inside, params, ctrl)[0])
+    assert jnp.array_equal(decision_action(on3, d, before, params, ctrl),
+                           decision_action(off3, d, before, params, ctrl))

@@ -29,6 +29,8 @@ def test_bad_values_name_the_field():
         TrainConfig(target_tau=1.5)
     with pytest.raises(ValueError, match="TrainConfig.stopping_rule"):
         TrainConfig(stopping_rule="yes")
+    with pytest.raises(ValueError, match="TrainConfig.commit_rule"):
+        TrainConfig(commit_rule=1)
     with pytest.raises(ValueError, match="TrainConfig.lr_end_factor"):
         TrainConfig(lr_end_factor=2.0)
     with pytest.raises(ValueError, match="TrainConfig.grad_clip"):

@@ -20,7 +20,13 @@ import jax.numpy as jnp
 
 from hybridhrl.agents.base import NO_OPTION, make_output
 from hybridhrl.agents.networks import OptionQNetwork, QNetwork, bin_values
-from hybridhrl.agents.options import CONSERVATIVE, NUM_OPTIONS
+from hybridhrl.agents.options import (
+    CONSERVATIVE,
+    NUM_OPTIONS,
+    PROACTIVE,
+    committed,
+    option_target_speed,
+)
 from hybridhrl.agents.pid import ControllerParams
 from hybridhrl.agents.rule import option_action
 from hybridhrl.agents.waypoints import (
@@ -48,6 +54,8 @@ class AgentSpec:
     # Two-layer only: the conservative option's stopping rule binds the learned throttle
     # (see `decision_action`).
     stopping_rule: bool = False
+    # The proactive option's commitment binds the learned speed (see `decision_action`).
+    commit_rule: bool = False
 
     def __post_init__(self):
         if self.architecture not in ARCHITECTURES:
@@ -131,14 +139,30 @@ def decision_action(spec: AgentSpec, d: Decision, env_state, env_params, ctrl):
     most the option controller's: WAIT still holds at its stopping point and FOLLOW keeps its
     car-following gap, whatever bin the throttle layer picks (it may brake harder). The
     three-layer agent gets this from its waypoints, whose speeds scale the option's profile.
+
+    With `spec.commit_rule`, while the manoeuvre is `committed` (the left turn between
+    WAIT's last reachable stopping point and the far oncoming lane) the learned speed is at
+    least the proactive option's: the throttle at least GO's controller's (two-layer), the
+    waypoint speed at least GO's profile (three-layer). A committed turn cannot stop short of
+    the oncoming lanes, so it must not crawl or stand in them; the behavior layer's WAIT /
+    GO choice keeps deciding *when* to enter.
     """
     if spec.architecture == "hybrid3":
         cands = waypoint_targets(spec.scenario, d.option, env_state, env_params, spec.grid)
-        return waypoint_action(env_state, env_params, cands[d.waypoint], ctrl)
+        wp = cands[d.waypoint]
+        if spec.commit_rule:
+            v_go = option_target_speed(spec.scenario, PROACTIVE, env_state, env_params)
+            v = jnp.where(committed(spec.scenario, env_state, env_params),
+                          jnp.maximum(wp[2], v_go), wp[2])
+            wp = wp.at[2].set(v)
+        return waypoint_action(env_state, env_params, wp, ctrl)
     t = bin_values(spec.throttle_bins)[d.throttle]
     if spec.stopping_rule and spec.architecture == "hybrid2":
         cap = option_action(spec.scenario, CONSERVATIVE, env_state, env_params, ctrl)[0]
         t = jnp.where(d.option == CONSERVATIVE, jnp.minimum(t, cap), t)
+    if spec.commit_rule and spec.architecture == "hybrid2":
+        floor = option_action(spec.scenario, PROACTIVE, env_state, env_params, ctrl)[0]
+        t = jnp.where(committed(spec.scenario, env_state, env_params), jnp.maximum(t, floor), t)
     s = bin_values(spec.steer_bins)[d.steer]
     return jnp.stack([t, s]).astype(jnp.float32)
 

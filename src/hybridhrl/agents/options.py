@@ -5,6 +5,8 @@ Indices are shared by both scenarios: 0 = conservative, 1 = proactive.
   left turn:   WAIT (0)   follows the turn path but stops at the stop line (or, once past it,
                           before the first oncoming lane, while it can still stop there);
                GO (1)     follows the turn path at a cruise speed bounded by its curvature.
+               Once WAIT can reach no stopping point, the turn is `committed` until the ego
+               has cleared the far oncoming lane (both options then drive GO's profile).
   go straight: FOLLOW (0) keeps the ego's current lane behind its leader (IDM-like);
                LANE_CHANGE (1) merges into the lane next to the start lane (a pure-pursuit
                           merge towards its centre) and follows its leader there.
@@ -103,16 +105,31 @@ def wait_stop_points(layout: Layout):
     return jnp.stack([s_line, s_box])
 
 
-def wait_speed(layout: Layout, ego, env_params):
-    """WAIT profile: stop at the first stopping point still ahead and reachable [m/s]."""
+def wait_stop_gap(layout: Layout, ego, env_params):
+    """Gap [m] from the front bumper to the first stopping point still ahead and reachable
+    (`idm.FREE_GAP` when none is: WAIT then drives GO's profile), and whether there is one."""
     s_front = turn_s(layout, ego) + 0.5 * env_params.ego.length
-    stops = wait_stop_points(layout)
-    gap = stops - s_front
+    gap = wait_stop_points(layout) - s_front
     need = ego.speed**2 / (2.0 * jnp.maximum(gap, 1e-3))
     usable = (gap > -STOP_OVERSHOOT) & ((need <= STOPPABLE_DECEL) | (ego.speed < 0.5))
-    gap_first = jnp.min(jnp.where(usable, jnp.maximum(gap, 0.0), idm.FREE_GAP))
+    return jnp.min(jnp.where(usable, jnp.maximum(gap, 0.0), idm.FREE_GAP)), jnp.any(usable)
+
+
+def wait_speed(layout: Layout, ego, env_params):
+    """WAIT profile: stop at the first stopping point still ahead and reachable [m/s]."""
+    gap_first, _ = wait_stop_gap(layout, ego, env_params)
     v0 = go_speed(layout, ego, env_params)
     return _idm_target(ego.speed, v0, gap_first + STOP_GAP, 0.0, STOP_IDM)
+
+
+def turn_committed(layout: Layout, ego, env_params):
+    """True while the turn is committed: WAIT has no stopping point left that it can reach,
+    and the ego has not yet cleared the far oncoming lane (rear bumper beyond its conflict
+    point by half a lane width plus `lt.CLEARED_MARGIN`)."""
+    _, can_stop = wait_stop_gap(layout, ego, env_params)
+    s_rear = turn_s(layout, ego) - 0.5 * env_params.ego.length
+    cleared = s_rear > lt.ego_conflict_s(layout, 1) + 0.5 * layout.lane_width + lt.CLEARED_MARGIN
+    return ~can_stop & ~cleared
 
 
 # ---------------------------------------------------------------------------- go straight
@@ -185,6 +202,15 @@ def option_target_speed(scenario_name: str, option, env_state, env_params):
     return straight_speed(option, layout, env_state, env_params)
 
 
+def committed(scenario_name: str, env_state, env_params):
+    """True where the scenario's manoeuvre may no longer be abandoned: the left turn between
+    WAIT's last reachable stopping point and the far oncoming lane (`turn_committed`); never
+    in go straight (FOLLOW can always stay behind its leader)."""
+    if check_scenario(scenario_name) == "left_turn":
+        return turn_committed(layout_of(env_params), env_state.ego, env_params)
+    return jnp.zeros(jnp.shape(env_state.ego.x), bool)
+
+
 def option_waypoint(scenario_name: str, option, env_state, env_params, lookahead):
     """The option's own waypoint (3,) = (x, y, target speed)."""
     x, y, _ = reference_path_point(scenario_name, option, env_state, env_params, lookahead)
@@ -197,6 +223,7 @@ __all__ = [
     "NUM_OPTIONS",
     "OPTION_NAMES",
     "PROACTIVE",
+    "committed",
     "option_target_speed",
     "option_waypoint",
     "reference_path_point",

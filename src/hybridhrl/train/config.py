@@ -141,6 +141,10 @@ class TrainConfig:
         On by default: without it the throttle layer, not the behavior layer, ends up deciding
         when to go (left turn, paper preset, 3 seeds: 62.9 +- 5.4 % success without,
         77.8 +- 0.8 % with).
+      commit_rule: hybrid agents, left turn: once WAIT can reach no stopping point and until
+        the ego has cleared the far oncoming lane, the learned speed is at least GO's (see
+        `agents.hybrid.decision_action`): a committed turn does not crawl or stand in the
+        oncoming lanes.
       eval_every: chunks between held-out evaluations (0: only at the end).
       eval_cases: held-out cases per periodic evaluation.
       eval_seed: PRNG seed of the held-out cases of the periodic evaluation.
@@ -178,6 +182,7 @@ class TrainConfig:
     demo_margin: float = 0.8
     option_hold: int = 1
     stopping_rule: bool = True
+    commit_rule: bool = False
     eval_every: int = 0
     eval_cases: int = 100
     eval_seed: int = 12345
@@ -205,7 +210,7 @@ class TrainConfig:
             if not isinstance(v, int) or isinstance(v, bool):
                 raise ValueError(f"{o}.{name} = {v!r} must be an integer in [{lo}, {hi}]")
             check_range(o, name, v, lo, hi)
-        for name in ("stopping_rule", "select_best"):
+        for name in ("stopping_rule", "commit_rule", "select_best"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{o}.{name} = {getattr(self, name)!r} must be true or false")
         check_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)

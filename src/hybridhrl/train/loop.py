@@ -95,7 +95,7 @@ def agent_spec(config: TrainConfig, obs_size: int) -> AgentSpec:
     return AgentSpec(architecture=config.architecture, scenario=config.scenario,
                      obs_size=obs_size, hidden=n.hidden, throttle_bins=n.throttle_bins,
                      steer_bins=n.steer_bins, grid=grid, option_hold=config.option_hold,
-                     stopping_rule=config.stopping_rule)
+                     stopping_rule=config.stopping_rule, commit_rule=config.commit_rule)
 
 
 def rule_thresholds(scenario: str):
