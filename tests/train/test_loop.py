@@ -45,6 +45,23 @@ def test_replay_and_counters_advance(tiny):
                       "loss_b", "loss_t", "loss_s"}
 
 
+def test_option_replay_holds_one_entry_per_finished_option():
+    from tests.train.conftest import tiny_config
+
+    trainer = make_train(tiny_config(option_hold=2, num_seeds=1))
+    s, _ = trainer.chunk(trainer.init(seed_keys(2, 1)))
+    assert np.asarray(s.replay.size).tolist() == [8]  # 4 iterations x 2 envs
+    assert np.asarray(s.option_replay.size).tolist() == [4]  # options end at steps 2 and 4
+    r_b = np.asarray(s.replay.data["r_b"])[0, :8].reshape(4, 2)  # (iteration, env)
+    r_bn = np.asarray(s.option_replay.data["r_bn"])[0, :4].reshape(2, 2)  # (option, env)
+    np.testing.assert_allclose(r_bn, [r_b[0] + r_b[1], r_b[2] + r_b[3]], rtol=1e-6)
+    obs = np.asarray(s.replay.data["obs"])[0, :8].reshape(4, 2, -1)
+    b_obs = np.asarray(s.option_replay.data["b_obs"])[0, :4].reshape(2, 2, -1)
+    np.testing.assert_array_equal(b_obs, obs[[0, 2]])  # each option's first state
+    gamma = trainer.config.gamma
+    np.testing.assert_allclose(np.asarray(s.option_replay.data["disc_bn"])[0, :4], gamma)
+
+
 def test_pure_train_matches_chunk_by_chunk(tiny):
     trainer = make_train(tiny)
     keys = seed_keys(3, 2)

@@ -53,7 +53,7 @@ from hybridhrl.train import exploration as ex
 from hybridhrl.train.config import TrainConfig
 from hybridhrl.train.hybrid_reward import hybrid_reward, trajectory_reward
 from hybridhrl.train.losses import double_q_learning, huber_loss, large_margin_loss
-from hybridhrl.train.replay import Replay, add_batch, init_replay, sample
+from hybridhrl.train.replay import Replay, add_batch, add_where, init_replay, sample
 
 OUTCOMES = ("success", "collision", "off_road", "timeout")
 LAYER_KEYS = ("r_behavior", "r_throttle", "r_steering", "r_trajectory")
@@ -80,7 +80,8 @@ class TrainState(eqx.Module):
     nets: eqx.Module
     target: eqx.Module
     opt_state: tuple
-    replay: Replay
+    replay: Replay  # one entry per env step (lower layers, flat DDQN)
+    option_replay: Replay  # one entry per finished option (behavior layer, eq. 4)
     slots: Slots
     explore: ex.ExploreState
     key: jnp.ndarray
@@ -155,8 +156,19 @@ class Trainer:
         obs = jnp.zeros((d,), jnp.float32)
         return {"obs": obs, "option": i, "throttle": i, "steer": i, "waypoint": i,
                 "r_b": f, "r_t": f, "r_s": f, "r_p": f, "r": f, "next_obs": obs,
-                "terminated": f, "b_obs": obs, "r_bn": f, "disc_bn": f, "valid_b": f,
+                "terminated": f, "demo": f}
+
+    def _example_option_transition(self):
+        obs = jnp.zeros((self.spec.obs_size,), jnp.float32)
+        f = jnp.float32(0)
+        return {"b_obs": obs, "option": jnp.int32(0), "r_bn": f, "disc_bn": f, "next_obs": obs,
                 "demo": f}
+
+    @property
+    def option_capacity(self) -> int:
+        """Entries of the option-level replay: the step buffer's span in option decisions."""
+        c = self.config
+        return max(c.replay_capacity // c.option_hold, c.num_envs)
 
     def _init(self, key) -> TrainState:
         c = self.config
@@ -176,6 +188,8 @@ class Trainer:
             nets=nets, target=nets,
             opt_state=self.optimizer.init(eqx.filter(nets, eqx.is_array)),
             replay=init_replay(self._example_transition(), c.replay_capacity),
+            option_replay=init_replay(self._example_option_transition(),
+                                      self.option_capacity),
             slots=slots, explore=ex.init_explore(c.exploration.period_episodes), key=k_run,
             step=jnp.int32(0), updates=jnp.int32(0))
 
@@ -274,15 +288,18 @@ class Trainer:
         # Paper eq. 4: the option's N rewards summed undiscounted, one gamma per decision.
         b_acc = b_acc + hr["behavior"]
         b_disc = jnp.full_like(b_disc, c.gamma)
-        option_ends = (left <= 0) | done
+        option_ends = ((left <= 0) | done) & (spec.architecture != "ddqn")
         k = c.reward_scale
         transition = {
             "obs": slots.obs, "option": jnp.maximum(d.option, 0), "throttle": d.throttle,
             "steer": d.steer, "waypoint": d.waypoint, "r_b": k * hr["behavior"],
             "r_t": k * hr["throttle"], "r_s": k * hr["steering"], "r_p": k * r_p, "r": k * r,
-            "next_obs": info["final_obs"], "terminated": termf, "b_obs": b_obs,
-            "r_bn": k * b_acc, "disc_bn": b_disc * (1.0 - termf),
-            "valid_b": option_ends.astype(jnp.float32), "demo": demo.astype(jnp.float32),
+            "next_obs": info["final_obs"], "terminated": termf, "demo": demo.astype(jnp.float32),
+        }
+        option_transition = {
+            "b_obs": b_obs, "option": jnp.maximum(d.option, 0), "r_bn": k * b_acc,
+            "disc_bn": b_disc * (1.0 - termf), "next_obs": info["final_obs"],
+            "demo": demo.astype(jnp.float32),
         }
         ep_return = slots.ep_return + r
         ep_layers = slots.ep_layers + layers
@@ -308,10 +325,10 @@ class Trainer:
             ep_layers=jnp.where(done[:, None], 0.0, ep_layers),
             ep_len=jnp.where(done, 0, ep_len),
             b_obs=b_obs, b_acc=b_acc, b_disc=b_disc)
-        return slots, explore_state, transition, finished
+        return slots, explore_state, (transition, option_transition, option_ends), finished
 
     # ------------------------------------------------------------------ learning
-    def _loss(self, nets, target, batch):
+    def _loss(self, nets, target, batch, option_batch):
         c, spec = self.config, self.spec
         gamma = c.gamma
         disc = gamma * (1.0 - batch["terminated"])
@@ -323,19 +340,19 @@ class Trainer:
                                    jax.vmap(target.q)(s2), jax.vmap(nets.q)(s2))
             loss = hub(td).mean()
             return loss, {"loss_q": loss}
-        # Behavior layer (N-step option return, valid where an option ended).
-        q_b_next = jax.vmap(nets.behavior)(s2)
-        td_b = double_q_learning(jax.vmap(nets.behavior)(batch["b_obs"]), batch["option"],
-                                 batch["r_bn"], batch["disc_bn"],
-                                 jax.vmap(target.behavior)(s2), q_b_next)
-        vb = batch["valid_b"]
-        loss_b = (vb * hub(td_b)).sum() / jnp.maximum(vb.sum(), 1.0)
+        # Behavior layer: N-step option return (eq. 4), sampled from finished options.
+        ob = option_batch
+        q_b = jax.vmap(nets.behavior)(ob["b_obs"])
+        td_b = double_q_learning(q_b, ob["option"], ob["r_bn"], ob["disc_bn"],
+                                 jax.vmap(target.behavior)(ob["next_obs"]),
+                                 jax.vmap(nets.behavior)(ob["next_obs"]))
+        loss_b = hub(td_b).mean()
         lam, demo = c.demo_margin_weight, batch["demo"]
-        if lam > 0:  # DQfD large margin on the rule's options (valid option ends only)
-            m_b = large_margin_loss(jax.vmap(nets.behavior)(batch["b_obs"]), batch["option"],
-                                    c.demo_margin)
-            loss_b = loss_b + lam * (vb * demo * m_b).sum() / jnp.maximum(vb.sum(), 1.0)
-        b_next = jax.lax.stop_gradient(jnp.argmax(q_b_next, axis=-1))
+        if lam > 0:  # DQfD large margin on the rule's options
+            m_b = large_margin_loss(q_b, ob["option"], c.demo_margin)
+            loss_b = loss_b + lam * (ob["demo"] * m_b).mean()
+        # The lower layers bootstrap under the option the behavior layer would pick next.
+        b_next = jax.lax.stop_gradient(jnp.argmax(jax.vmap(nets.behavior)(s2), axis=-1))
         b = batch["option"]
 
         def layer(name, a, r):
@@ -358,8 +375,11 @@ class Trainer:
 
     def _update(self, key, state: TrainState):
         c = self.config
-        batch = sample(state.replay, key, c.batch_size)
-        grads, aux = eqx.filter_grad(self._loss, has_aux=True)(state.nets, state.target, batch)
+        k_step, k_option = jax.random.split(key)
+        batch = sample(state.replay, k_step, c.batch_size)
+        option_batch = sample(state.option_replay, k_option, c.batch_size)
+        grads, aux = eqx.filter_grad(self._loss, has_aux=True)(state.nets, state.target, batch,
+                                                               option_batch)
         upd, opt_state = self.optimizer.update(grads, state.opt_state,
                                                eqx.filter(state.nets, eqx.is_array))
         nets = eqx.apply_updates(state.nets, upd)
@@ -380,11 +400,13 @@ class Trainer:
     def _iteration(self, state: TrainState, _):
         c = self.config
         key, k_env, k_upd = jax.random.split(state.key, 3)
-        slots, explore_state, transition, finished = self._env_step(
-            k_env, state.nets, state.slots, state.explore, state.step)
-        state = dataclasses.replace(state, slots=slots, explore=explore_state, key=key,
-                                    replay=add_batch(state.replay, transition),
-                                    step=state.step + 1)
+        slots, explore_state, (transition, option_transition, option_ends), finished = \
+            self._env_step(k_env, state.nets, state.slots, state.explore, state.step)
+        state = dataclasses.replace(
+            state, slots=slots, explore=explore_state, key=key,
+            replay=add_batch(state.replay, transition),
+            option_replay=add_where(state.option_replay, option_transition, option_ends),
+            step=state.step + 1)
 
         def learn(st):
             def body(carry, k):

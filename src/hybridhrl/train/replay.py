@@ -2,7 +2,8 @@
 
 The buffer holds a pytree of arrays with leading axis `capacity`, an insertion pointer and the
 number of valid entries. `add_batch` writes B transitions at `ptr, ptr+1, ...` modulo the
-capacity (the oldest are overwritten); `sample` draws uniformly among the valid ones.
+capacity (the oldest are overwritten); `add_where` writes only the rows a mask keeps, packed in
+the same order; `sample` draws uniformly among the valid ones.
 """
 
 from __future__ import annotations
@@ -36,6 +37,24 @@ def add_batch(buf: Replay, batch: dict) -> Replay:
     idx = (buf.ptr + jnp.arange(n, dtype=jnp.int32)) % cap
     data = jax.tree_util.tree_map(lambda d, x: d.at[idx].set(x.astype(d.dtype)), buf.data, batch)
     return Replay(data=data, ptr=(buf.ptr + n) % cap, size=jnp.minimum(buf.size + n, cap))
+
+
+def add_where(buf: Replay, batch: dict, keep) -> Replay:
+    """Append the rows of `batch` where `keep` (B,) is True, in order, packed at `ptr, ...`.
+
+    B must not exceed the capacity. Rows not kept are dropped (written nowhere).
+    """
+    cap = buf.capacity
+    n = jax.tree_util.tree_leaves(batch)[0].shape[0]
+    if n > cap:
+        raise ValueError(f"add_where: batch of {n} rows exceeds the capacity {cap}")
+    keep = jnp.asarray(keep, bool)
+    rank = jnp.cumsum(keep.astype(jnp.int32)) - 1
+    idx = jnp.where(keep, (buf.ptr + rank) % cap, cap)  # cap: out of bounds, dropped
+    data = jax.tree_util.tree_map(
+        lambda d, x: d.at[idx].set(x.astype(d.dtype), mode="drop"), buf.data, batch)
+    kept = keep.sum().astype(jnp.int32)
+    return Replay(data=data, ptr=(buf.ptr + kept) % cap, size=jnp.minimum(buf.size + kept, cap))
 
 
 def sample(buf: Replay, key, batch_size: int) -> dict:
