@@ -144,7 +144,8 @@ class TrainConfig:
       commit_rule: hybrid agents, left turn: once WAIT can reach no stopping point and until
         the ego has cleared the far oncoming lane, the learned speed is at least GO's (see
         `agents.hybrid.decision_action`): a committed turn does not crawl or stand in the
-        oncoming lanes.
+        oncoming lanes. Off by default: measured no better (left turn, quick, 3 seeds,
+        before the option replay: 74.5 +- 8.1 % success vs 77.8 +- 0.8 % without).
       eval_every: chunks between held-out evaluations (0: only at the end).
       eval_cases: held-out cases per periodic evaluation.
       eval_seed: PRNG seed of the held-out cases of the periodic evaluation.
