@@ -23,3 +23,26 @@ def test_cli_refuses_bad_input(capsys):
     assert "scenario" in capsys.readouterr().err
     assert main(["--episodes", "0"]) == 2
     assert "--episodes" in capsys.readouterr().err
+
+
+def test_a_rule_setting_as_policy_sits_inside_the_oracle():
+    import dataclasses
+
+    from hybridhrl.agents.rule import RulePolicy, RuleThresholds
+
+    params = default_params("go_straight", max_steps=120)
+    grid = {"gs_gap_ahead": (1.0, 10.0), "gs_gap_behind": (1.0,), "gs_behind_time": (0.0,)}
+    policy = RulePolicy("go_straight", dataclasses.replace(
+        RuleThresholds(), gs_gap_ahead=10.0, gs_gap_behind=1.0, gs_behind_time=0.0))
+    res = rule_ceiling("go_straight", params, episodes=12, grid=grid, policy=policy)
+    v = res["policy"]
+    assert v["success"] == res["points"][1]["success"]  # the same setting, the same cases
+    assert v["union_success"] == res["any_success"]  # its successes are the oracle's
+    assert v["success_where_unsolved"] in (None, 0.0)
+    if v["failures_rule_solvable"] is not None:
+        assert 0.0 <= v["failures_rule_solvable"] <= 1.0
+
+
+def test_cli_refuses_a_missing_policy(capsys, tmp_path):
+    assert main(["--policy", str(tmp_path / "none.ckpt")]) == 2
+    assert "none.ckpt" in capsys.readouterr().err

@@ -8,6 +8,11 @@ setting solves (`any_success`, an oracle that picks the threshold per case after
 When even that oracle fails on a case, no waiting-then-going policy of the rule's family
 finds a safe gap there before the timeout: the traffic, not the decision rule, caps success.
 Go straight also reports the hard cases (the ego's own lane blocked), where a merge is needed.
+
+With `--policy NAME_OR_CHECKPOINT` the policy runs on the same cases and the report says where
+its failures lie: the share of its failed cases that some rule setting solves (failures the
+traffic does not force), its success on the cases no setting solves, and the share of cases
+solved by it or by some setting (a lower bound on what the traffic allows).
 """
 
 from __future__ import annotations
@@ -21,20 +26,24 @@ import numpy as np
 
 from hybridhrl.agents.rule import RulePolicy, RuleThresholds
 from hybridhrl.env.env import IntersectionEnv
+from hybridhrl.evaluate.policies import load_policy
 from hybridhrl.evaluate.rollout import SUCCESS, as_dynamic, case_keys, rollout
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 from hybridhrl.evaluate.sweep import density_params
 from hybridhrl.evaluate.tune import GRIDS, grid_points
 from hybridhrl.scenarios.base import canonical_name
+from hybridhrl.train.checkpoint import CheckpointError
 
 
 def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
-                 seed: int = EVAL_SEED, grid: dict | None = None) -> dict:
+                 seed: int = EVAL_SEED, grid: dict | None = None, policy=None) -> dict:
     """Success of every grid point and of the per-case oracle over them.
 
     Returns {"points": [{thresholds..., "success"}], "best_single", "best_thresholds",
     "any_success", "hard_any_success" (go straight: own lane blocked; None otherwise),
-    "hard_share"}.
+    "hard_share"}; with a `policy` (any `agents.base.Policy`) also "policy": {"success",
+    "failures_rule_solvable", "success_where_unsolved", "union_success"} (None where the
+    policy never fails, or some setting solves every case).
     """
     name = canonical_name(scenario)
     env = IntersectionEnv(name)
@@ -53,6 +62,16 @@ def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
     best = int(np.argmax(solved.mean(axis=1)))
     any_ok = solved.any(axis=0)
     is_gs = name == "go_straight"
+    versus = None
+    if policy is not None:
+        rec, _ = rollout(env, policy, params, keys)
+        won = np.asarray(rec.outcome) == SUCCESS
+        versus = {
+            "success": float(won.mean()),
+            "failures_rule_solvable": float(any_ok[~won].mean()) if (~won).any() else None,
+            "success_where_unsolved": float(won[~any_ok].mean()) if (~any_ok).any() else None,
+            "union_success": float((won | any_ok).mean()),
+        }
     return {
         "scenario": name, "episodes": int(episodes), "seed": int(seed), "points": points,
         "best_single": float(solved[best].mean()),
@@ -60,6 +79,7 @@ def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
         "any_success": float(any_ok.mean()),
         "hard_share": float(hard.mean()) if is_gs else None,
         "hard_any_success": float(any_ok[hard].mean()) if is_gs and hard.any() else None,
+        "policy": versus,
     }
 
 
@@ -70,6 +90,9 @@ def main(argv=None) -> int:
     ap.add_argument("--density", type=float, default=None,
                     help="traffic density [veh/km/lane] (default: the calibrated one)")
     ap.add_argument("--episodes", type=int, default=NUM_TEST_CASES)
+    ap.add_argument("--policy", default=None,
+                    help="also place this policy's failures (a name such as 'rule', or a "
+                         "checkpoint / `hybridhrl train --out` folder)")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     args = ap.parse_args(argv)
     try:
@@ -80,10 +103,11 @@ def main(argv=None) -> int:
         if args.episodes < 1:
             raise ValueError(f"--episodes = {args.episodes} must be >= 1")
         params = None if args.density is None else density_params(name, args.density)
-    except ValueError as err:
+        policy = None if args.policy is None else load_policy(args.policy, name)
+    except (ValueError, OSError, CheckpointError) as err:
         print(f"ceiling: error: {err}", file=sys.stderr)
         return 2
-    res = rule_ceiling(name, params, episodes=args.episodes)
+    res = rule_ceiling(name, params, episodes=args.episodes, policy=policy)
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
@@ -92,6 +116,13 @@ def main(argv=None) -> int:
     if res["hard_any_success"] is not None:
         print(f"  own lane blocked ({100 * res['hard_share']:.0f} % of cases): solved by some "
               f"setting {100 * res['hard_any_success']:.1f} %")
+    v = res["policy"]
+    if v is not None:
+        pct = lambda x: "-" if x is None else f"{100 * x:.1f} %"  # noqa: E731
+        print(f"  {args.policy}: success {pct(v['success'])}; of its failures some setting "
+              f"solves {pct(v['failures_rule_solvable'])}; success where no setting does "
+              f"{pct(v['success_where_unsolved'])}; solved by it or some setting "
+              f"{pct(v['union_success'])}")
     return 0
 
 
