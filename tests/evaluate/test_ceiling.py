@@ -30,13 +30,17 @@ def test_a_rule_setting_as_policy_sits_inside_the_oracle():
 
     from hybridhrl.agents.rule import RulePolicy, RuleThresholds
 
-    params = default_params("go_straight", max_steps=120)
-    grid = {"gs_gap_ahead": (1.0, 10.0), "gs_gap_behind": (1.0,), "gs_behind_time": (0.0,)}
-    policy = RulePolicy("go_straight", dataclasses.replace(
-        RuleThresholds(), gs_gap_ahead=10.0, gs_gap_behind=1.0, gs_behind_time=0.0))
-    res = rule_ceiling("go_straight", params, episodes=12, grid=grid, policy=policy)
+    params = default_params("go_straight", max_steps=150)
+    grid = {"gs_gap_ahead": (1.0, 40.0), "gs_gap_behind": (1.0,), "gs_behind_time": (0.0,)}
+    res = None
+    for first in (1.0, 40.0):  # the policy is each grid point in turn, first and last
+        policy = RulePolicy("go_straight", dataclasses.replace(
+            RuleThresholds(), gs_gap_ahead=first, gs_gap_behind=1.0, gs_behind_time=0.0))
+        res = rule_ceiling("go_straight", params, episodes=12, grid=grid, policy=policy)
+        point = [p for p in res["points"] if p["gs_gap_ahead"] == first][0]
+        assert res["policy"]["success"] == point["success"]  # the same setting, same cases
+    assert res["points"][0]["success"] != res["points"][1]["success"]  # the check can fail
     v = res["policy"]
-    assert v["success"] == res["points"][1]["success"]  # the same setting, the same cases
     assert v["union_success"] == res["any_success"]  # its successes are the oracle's
     assert v["success_where_unsolved"] in (None, 0.0)
     if v["failures_rule_solvable"] is not None:

@@ -51,8 +51,8 @@ def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
     keys = case_keys(seed, episodes)
     solved, points = [], []
     for point in grid_points(GRIDS[name] if grid is None else grid):
-        policy = RulePolicy(name, as_dynamic(dataclasses.replace(RuleThresholds(), **point)))
-        rec, _ = rollout(env, policy, params, keys)
+        rule = RulePolicy(name, as_dynamic(dataclasses.replace(RuleThresholds(), **point)))
+        rec, _ = rollout(env, rule, params, keys)
         ok = np.asarray(rec.outcome) == SUCCESS
         solved.append(ok)
         points.append({**point, "success": float(ok.mean())})

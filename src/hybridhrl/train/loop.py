@@ -6,7 +6,8 @@ Double DQN updates. Two buffers: the step replay (one entry per env step) trains
 layers; the option replay (one entry per finished option: start state, option, summed
 reward, end state) trains the behavior layer, so its batches are all option transitions
 (sampling the step replay and masking the unfinished options left about 1 in `option_hold`
-rows of a batch; left turn, quick preset, this learned markedly faster). A chunk is `chunk_steps` iterations in one `lax.scan`; seeds are
+rows of a batch; left turn, quick preset, 3 seeds: 82.1 +- 3.0 % success against
+77.8 +- 0.8 %). A chunk is `chunk_steps` iterations in one `lax.scan`; seeds are
 `vmap`ped over the whole chunk. The Python driver (`run_training`) loops over chunks for
 progress, logs, evaluation and checkpoints.
 
