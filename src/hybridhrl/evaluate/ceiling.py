@@ -32,7 +32,6 @@ from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 from hybridhrl.evaluate.sweep import density_params
 from hybridhrl.evaluate.tune import GRIDS, grid_points
 from hybridhrl.scenarios.base import canonical_name
-from hybridhrl.train.checkpoint import CheckpointError
 
 
 def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
@@ -104,7 +103,7 @@ def main(argv=None) -> int:
             raise ValueError(f"--episodes = {args.episodes} must be >= 1")
         params = None if args.density is None else density_params(name, args.density)
         policy = None if args.policy is None else load_policy(args.policy, name)
-    except (ValueError, OSError, CheckpointError) as err:
+    except (ValueError, OSError) as err:  # a CheckpointError is a ValueError
         print(f"ceiling: error: {err}", file=sys.stderr)
         return 2
     res = rule_ceiling(name, params, episodes=args.episodes, policy=policy)

@@ -171,8 +171,11 @@ class Trainer:
 
     @property
     def option_capacity(self) -> int:
-        """Entries of the option-level replay: the step buffer's span in option decisions."""
+        """Entries of the option-level replay: the step buffer's span in option decisions
+        (the flat DDQN never uses it: the smallest buffer that keeps the state's shape)."""
         c = self.config
+        if self.spec.architecture == "ddqn":
+            return c.num_envs
         return max(c.replay_capacity // c.option_hold, c.num_envs)
 
     def _init(self, key) -> TrainState:
@@ -293,7 +296,7 @@ class Trainer:
         # Paper eq. 4: the option's N rewards summed undiscounted, one gamma per decision.
         b_acc = b_acc + hr["behavior"]
         b_disc = jnp.full_like(b_disc, c.gamma)
-        option_ends = ((left <= 0) | done) & (spec.architecture != "ddqn")
+        option_ends = (left <= 0) | done
         k = c.reward_scale
         transition = {
             "obs": slots.obs, "option": jnp.maximum(d.option, 0), "throttle": d.throttle,
@@ -382,7 +385,8 @@ class Trainer:
         c = self.config
         k_step, k_option = jax.random.split(key)
         batch = sample(state.replay, k_step, c.batch_size)
-        option_batch = sample(state.option_replay, k_option, c.batch_size)
+        option_batch = None if self.spec.architecture == "ddqn" else sample(
+            state.option_replay, k_option, c.batch_size)  # the flat DDQN has no options
         grads, aux = eqx.filter_grad(self._loss, has_aux=True)(state.nets, state.target, batch,
                                                                option_batch)
         upd, opt_state = self.optimizer.update(grads, state.opt_state,
@@ -410,7 +414,8 @@ class Trainer:
         state = dataclasses.replace(
             state, slots=slots, explore=explore_state, key=key,
             replay=add_batch(state.replay, transition),
-            option_replay=add_where(state.option_replay, option_transition, option_ends),
+            option_replay=state.option_replay if self.spec.architecture == "ddqn" else add_where(
+                state.option_replay, option_transition, option_ends),
             step=state.step + 1)
 
         def learn(st):
