@@ -122,15 +122,16 @@ def test_stopping_rule_caps_the_throttle_under_wait_only(scene):
 
 def _on_turn(state, params, s_front, speed):
     """`state` with the ego on its turn path, front bumper at arc length `s_front` [m]."""
+    from agent_scenes import with_ego
+
     from hybridhrl.agents.options import layout_of
     from hybridhrl.scenarios.left_turn import EGO_ROUTE
-    from hybridhrl.sim.bicycle import make_ego
     from hybridhrl.sim.layout import pose_on_route
 
     layout = layout_of(params)
     x, y, h = pose_on_route(layout.routes, jnp.int32(EGO_ROUTE),
                             jnp.float32(s_front - 0.5 * params.ego.length))
-    return eqx.tree_at(lambda s: s.ego, state, make_ego(x, y, h, jnp.float32(speed)))
+    return with_ego(state, x, y, h, jnp.float32(speed))
 
 
 def test_turn_is_committed_between_the_last_stopping_point_and_the_far_lane(scene):
