@@ -354,3 +354,20 @@ def test_step_batch_equals_vmapped_auto_reset(params_batched):
     # Same keys, same scenes; floats may differ in the last bit (differently fused code).
     for a, b in zip(ref, fast, strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("scenario", ["left_turn", "go_straight"])
+def test_conflict_observation_appends_clipped_gaps_and_zero_padding(scenario):
+    env = IntersectionEnv(scenario, observation="conflict")
+    paper = IntersectionEnv(scenario)
+    params = replace_params(env.default_params, density=5.0)  # sparse: some targets missing
+    keys = jax.random.split(jax.random.PRNGKey(0), 64)
+    obs, _ = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    base, _ = jax.vmap(paper.reset, in_axes=(0, None))(keys, params)
+    assert obs.shape == (64, 30) and env.observation_size == 30
+    np.testing.assert_array_equal(obs[:, :24], base)  # the paper features first, unchanged
+    gaps = np.asarray(obs[:, 24:]).reshape(64, 3, 2)
+    present = np.asarray(base[:, 6:24]).reshape(64, 3, 6)[..., 0] > 0
+    assert present.any() and (~present).any()
+    assert np.all(np.abs(gaps) <= 2.0)
+    assert np.all(gaps[~present] == 0.0) and np.any(gaps[present] != 0.0)

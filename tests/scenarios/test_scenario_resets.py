@@ -178,3 +178,52 @@ def test_zero_density_gives_empty_roads_and_padded_targets():
         jax.random.split(jax.random.PRNGKey(0), 64), params)
     assert not np.any(np.asarray(state.vehicles.valid))
     np.testing.assert_array_equal(np.asarray(obs[:, 6:]), 0.0)
+
+
+def test_left_turn_conflict_gaps_match_the_turn_geometry():
+    """ego_gap: the entry straight plus R * acos((H - (k + 1/2) w) / R) on the arc, R = H + w/2,
+    minus the ego's distance travelled; car_gap is the conflict distance."""
+    env, params, state = resets("left_turn", 64)
+    layout = layout_of(params)
+    scenario = get_scenario("left_turn")
+    w, h = float(layout.lane_width), float(layout.box_half)
+    radius = h + 0.5 * w
+    entry = float(layout.arm_length) - h
+
+    def one(s):
+        idx, present = scenario.targets(layout, s.ego, s.vehicles, s.task)
+        car_gap, ego_gap = scenario.conflict_gaps(layout, s.ego, s.vehicles, idx)
+        dist, _ = conflict_distance(layout, s.vehicles)
+        return idx, present, car_gap, ego_gap, dist[idx]
+
+    idx, present, car_gap, ego_gap, dist = map(np.asarray, jax.vmap(one)(state))
+    np.testing.assert_array_equal(car_gap, dist)
+    lane = (np.asarray(state.vehicles.route) % ROUTES_PER_ARM == STRAIGHT_OUTER).astype(int)
+    lane = np.take_along_axis(lane, idx, axis=1)
+    s_ego = np.asarray(state.ego.y) + float(layout.arm_length)  # heading north on the entry
+    expected = entry + radius * np.arccos((h - (lane + 0.5) * w) / radius) - s_ego[:, None]
+    np.testing.assert_allclose(ego_gap[present], expected[present], atol=1e-3)
+    assert np.any(present & (lane == 1)) and np.any(present & (lane == 0))
+
+
+def test_go_straight_conflict_gaps_are_road_and_lane_offsets():
+    env, params, state = resets("go_straight", 64)
+    layout = layout_of(params)
+    scenario = get_scenario("go_straight")
+
+    def one(s):
+        idx, present = scenario.targets(layout, s.ego, s.vehicles, s.task)
+        return (idx, present, *scenario.conflict_gaps(layout, s.ego, s.vehicles, idx),
+                *vehicle_poses(layout, s.vehicles)[:2])
+
+    idx, present, car_gap, ego_gap, vx, vy = map(np.asarray, jax.vmap(one)(state))
+    ego_x, ego_y = np.asarray(state.ego.x)[:, None], np.asarray(state.ego.y)[:, None]
+    ty = np.take_along_axis(vy, idx, axis=1)
+    np.testing.assert_allclose(car_gap[present], (ty - ego_y)[present], atol=1e-4)
+    own = np.asarray(jax.vmap(lambda e: ego_lane(layout, e))(state.ego))
+    own_x = np.asarray(lane_centre_x(layout, own))[:, None]
+    adj_x = np.asarray(lane_centre_x(layout, 1 - own))[:, None]
+    # Role order: ego-lane leader, adjacent leader, adjacent follower.
+    lane_x = np.concatenate([own_x, adj_x, adj_x], axis=1)
+    np.testing.assert_allclose(ego_gap[present], np.abs(ego_x - lane_x)[present], atol=1e-4)
+    assert np.all(car_gap[:, 0][present[:, 0]] >= 0.0) and np.all(car_gap[:, 2][present[:, 2]] < 0)

@@ -151,6 +151,8 @@ class IntersectionEnv:
             "dx": c * dx + s * dy,
             "dy": -s * dx + c * dy,
         }
+        if self.config.observation == "conflict":
+            tgt["car_gap"], tgt["ego_gap"] = self.scenario.conflict_gaps(layout, ego, veh, idx)
         lane_dev = self.scenario.lane_deviation(layout, ego, state.task)
         obs = build_observation(self.config.observation, ego, state.wait_time, params.stuck_limit,
                                 tgt, present, lane_dev, params.lane_width, params.ego.max_steer)

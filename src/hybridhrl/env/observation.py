@@ -10,7 +10,11 @@ Layout of the `paper` vector (24 features):
                time-to-collision with the ego / TTC_MAX
 The `extended` vector appends, per target, the position in the ego frame (dx, dy) / DIST_SCALE,
 and for the ego its steering angle / max_steer and the lane-centre deviation / lane width
-(32 features). Missing targets are all zeros, flag included.
+(32 features). The `conflict` vector appends, per target, where its path meets the ego's
+(`Scenario.conflict_gaps`): the car's and the ego's distance to that point / DIST_SCALE, clipped
+to +-CONFLICT_CLIP (30 features). In the left turn these say which oncoming lane a car is in,
+which the paper's distance and TTC leave open (the ego meets the far lane later). Missing
+targets are all zeros, flag included.
 """
 
 from __future__ import annotations
@@ -31,13 +35,17 @@ EGO_FEATURES = 6
 TARGET_FEATURES = 6
 EXTENDED_TARGET_FEATURES = 2
 EXTENDED_EGO_FEATURES = 2
+CONFLICT_TARGET_FEATURES = 2
+CONFLICT_CLIP = 2.0  # in units of DIST_SCALE
 
 
 def observation_size(mode: str) -> int:
-    """Length of the observation vector for `mode` ('paper' or 'extended')."""
+    """Length of the observation vector for `mode` ('paper', 'extended' or 'conflict')."""
     base = EGO_FEATURES + NUM_TARGETS * TARGET_FEATURES
     if mode == "extended":
         return base + NUM_TARGETS * EXTENDED_TARGET_FEATURES + EXTENDED_EGO_FEATURES
+    if mode == "conflict":
+        return base + NUM_TARGETS * CONFLICT_TARGET_FEATURES
     return base
 
 
@@ -65,7 +73,8 @@ def build_observation(mode, ego, wait_time, stuck_limit, tgt, present, lane_dev,
     """Assemble the normalized vector from ego and per-target quantities.
 
     Args:
-      tgt: dict of per-target arrays of shape (3,): speed, accel, heading, dist, ttc, dx, dy.
+      tgt: dict of per-target arrays of shape (3,): speed, accel, heading, dist, ttc, dx, dy,
+        and for 'conflict' car_gap, ego_gap [m].
       present: bool (3,).
     """
     ego_feats = jnp.stack([
@@ -89,4 +98,7 @@ def build_observation(mode, ego, wait_time, stuck_limit, tgt, present, lane_dev,
     if mode == "extended":
         ext = jnp.stack([tgt["dx"], tgt["dy"]], axis=-1) / DIST_SCALE * p[:, None]
         parts += [ext.reshape(-1), jnp.stack([ego.steer / max_steer, lane_dev / lane_width])]
+    if mode == "conflict":
+        gaps = jnp.stack([tgt["car_gap"], tgt["ego_gap"]], axis=-1) / DIST_SCALE
+        parts.append((jnp.clip(gaps, -CONFLICT_CLIP, CONFLICT_CLIP) * p[:, None]).reshape(-1))
     return jnp.concatenate(parts).astype(jnp.float32)

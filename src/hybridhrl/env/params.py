@@ -13,7 +13,7 @@ from hybridhrl.sim.idm import IDMParams
 from hybridhrl.sim.signal import SignalParams
 from hybridhrl.sim.traffic import TrafficParams
 
-OBSERVATION_MODES = ("paper", "extended")
+OBSERVATION_MODES = ("paper", "extended", "conflict")
 MAX_VEHICLE_SLOTS = 64
 
 
@@ -24,7 +24,8 @@ class EnvConfig:
     Attributes:
       scenario: 'left_turn' or 'go_straight' (dashes accepted).
       max_vehicles: number of background-vehicle slots, 2..64.
-      observation: 'paper' (the paper's features) or 'extended' (adds relative positions).
+      observation: 'paper' (the paper's features), 'extended' (adds relative positions) or
+        'conflict' (adds each target's and the ego's distance to where their paths meet).
     """
 
     scenario: str = "left_turn"

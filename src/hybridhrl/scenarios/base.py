@@ -79,6 +79,8 @@ class Scenario(Protocol):
 
     def lane_deviation(self, layout: Layout, ego: EgoState, task: Task): ...
 
+    def conflict_gaps(self, layout: Layout, ego: EgoState, veh: Vehicles, idx): ...
+
 
 def spaced_chain(key, num: int, front_s, scene: SceneParams):
     """Arc lengths of `num` cars in one lane, the first at `front_s`, then upstream.

@@ -151,6 +151,18 @@ class GoStraight:
         idx = jnp.stack([lead, adj_lead, adj_follow]).astype(jnp.int32)
         return idx, jnp.stack([lead_ok, adj_lead_ok, adj_follow_ok])
 
+    def conflict_gaps(self, layout: Layout, ego: EgoState, veh: Vehicles, idx):
+        """Where the ego meets cars `idx` (3,) [m]: (car_gap, ego_gap).
+
+        car_gap: the car's centre ahead of the ego's along the road (negative behind);
+        ego_gap: the ego's lateral distance to the centre of the car's lane, so 0 for a car
+        in the ego's lane and about one lane width for the adjacent lane before a change.
+        """
+        x, y, _ = pose_on_route(layout.routes, veh.route[idx], veh.s[idx])
+        lane = jnp.where(jnp.abs(x - lane_centre_x(layout, 0))
+                         <= jnp.abs(x - lane_centre_x(layout, 1)), 0, 1)
+        return y - ego.y, jnp.abs(ego.x - lane_centre_x(layout, lane))
+
     def success(self, layout: Layout, ego: EgoState, goal_distance, heading_tol):
         past = ego.y > layout.box_half + goal_distance
         in_exit = (ego.x > 0.0) & (ego.x < 2.0 * layout.lane_width)

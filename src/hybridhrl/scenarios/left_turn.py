@@ -135,6 +135,18 @@ class LeftTurn:
         approaching = crosses & (dist > -(0.5 * veh.length + CLEARED_MARGIN))
         return nearest_by(dist, approaching, NUM_TARGETS)
 
+    def conflict_gaps(self, layout: Layout, ego: EgoState, veh: Vehicles, idx):
+        """Distances to the conflict points of cars `idx` (3,) [m]: (car_gap, ego_gap).
+
+        car_gap: the car's centre to its conflict point with the ego's turn path, along its
+        route (negative once past); ego_gap: the ego's centre to the same point along the
+        turn path (negative once past). Which lane a car is in decides where the ego meets it.
+        """
+        dist, _ = conflict_distance(layout, veh)
+        lane = jnp.where(veh.route[idx] % ROUTES_PER_ARM == STRAIGHT_OUTER, 1, 0)
+        s_ego, _, _ = project_to_route(layout.routes, jnp.int32(EGO_ROUTE), ego.x, ego.y)
+        return dist[idx], ego_conflict_s(layout, lane) - s_ego
+
     def success(self, layout: Layout, ego: EgoState, goal_distance, heading_tol):
         w = layout.lane_width
         past = ego.x < -(layout.box_half + goal_distance)

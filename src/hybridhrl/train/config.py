@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from hybridhrl._checks import check_choice, check_range
+from hybridhrl.env.params import OBSERVATION_MODES
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 
 AGENTS = ("hybrid2", "hybrid3", "ddqn", "hybrid2-noheur")
@@ -154,8 +155,9 @@ class TrainConfig:
         (validation, `eval_seed`, disjoint from the test cases) success over the periodic
         evaluations, instead of the last one (needs eval_every > 0).
       env_overrides: flat EnvParams overrides, e.g. {"density": 30}.
-      observation: 'paper' (the paper's 24 features) or 'extended' (adds relative positions,
-        steering angle and lane-centre deviation).
+      observation: 'paper' (the paper's 24 features), 'extended' (adds relative positions,
+        steering angle and lane-centre deviation) or 'conflict' (adds each target's and the
+        ego's distance to where their paths meet; hybridhrl.env.observation).
       reward_scale: factor on every reward before learning (Q-values stay O(10)); the logged
         rewards are unscaled.
       network: `NetworkConfig`.
@@ -222,7 +224,7 @@ class TrainConfig:
         check_range(o, "grad_clip", self.grad_clip, 0.0)
         check_range(o, "demo_margin_weight", self.demo_margin_weight, 0.0)
         check_range(o, "demo_margin", self.demo_margin, 0.0)
-        check_choice(o, "observation", self.observation, ("paper", "extended"))
+        check_choice(o, "observation", self.observation, OBSERVATION_MODES)
         check_range(o, "reward_scale", self.reward_scale, 0.0, low_open=True)
         if isinstance(self.network, dict):
             object.__setattr__(self, "network", NetworkConfig(**self.network))
