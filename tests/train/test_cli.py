@@ -16,6 +16,22 @@ def test_bad_agent_and_preset_exit_2(capsys):
     assert "num_envs" in capsys.readouterr().err
 
 
+def test_tensorboard_without_out_exits_2(capsys):
+    assert train_cmd.main(["--preset", "smoke", "--tensorboard"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--tensorboard needs --out" in err[0]
+
+
+def test_tensorboard_without_tensorboardx_exits_2(tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "tensorboardX", None)  # import fails as if not installed
+    assert train_cmd.main(["--preset", "smoke", "--tensorboard", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "hybridhrl[tensorboard]" in err[0]
+    assert not list(tmp_path.iterdir())  # refused before any work
+
+
 def test_parse_overrides():
     over = train_cmd.parse_overrides(["num_envs=4", "exploration.eta=0.9", "agent=ddqn",
                                       "network.hidden=[8,8]"])
@@ -29,7 +45,7 @@ def test_tiny_run_leaves_checkpoint_curves_and_eval(tmp_path, tiny, capsys):
             "batch_size=8", "warmup_steps=2", "target_period=3", "num_seeds=2",
             "network.hidden=[8]", "exploration.period_episodes=1"]
     args = ["--preset", "smoke", "--scenario", "go_straight", "--agent", "hybrid2",
-            "--out", str(out), "--no-progress", "--seed", "0"]
+            "--out", str(out), "--no-progress", "--seed", "0", "--tensorboard"]
     for s in sets:
         args += ["--set", s]
     assert train_cmd.main(args) == 0
@@ -41,6 +57,8 @@ def test_tiny_run_leaves_checkpoint_curves_and_eval(tmp_path, tiny, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["final_eval"]["success"]["per_seed"].__len__() == 2
     assert "trained hybrid2 on go_straight" in capsys.readouterr().out
+    for s in (0, 1):  # one TensorBoard run per seed, written during training
+        assert list((out / "tensorboard" / f"seed{s}").glob("events.out.tfevents.*")), s
     # The evaluation harness loads the checkpoint as a policy.
     from hybridhrl.evaluate.policies import load_policy
 

@@ -3,7 +3,8 @@
     hybridhrl train --scenario left_turn --agent hybrid2 --preset quick --seeds 3 --out runs/lt
 
 Leaves in --out: state.ckpt (resume with --resume), policy.ckpt (for `hybridhrl evaluate
---policy`), curves.csv, eval.json / eval_seed{i}.json (500 test cases), summary.json.
+--policy`), curves.csv, eval.json / eval_seed{i}.json (500 test cases), summary.json, and
+with --tensorboard the curves as TensorBoard events in tensorboard/seed{i}/.
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "--set exploration.eta=0.95 (repeatable)")
     p.add_argument("--no-eval", action="store_true", help="skip the final 500-case evaluation")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--tensorboard", action="store_true",
+                   help="also log the curves for TensorBoard in --out/tensorboard "
+                        "(needs tensorboardX: pip install 'hybridhrl[tensorboard]')")
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -73,21 +77,26 @@ def build_config(args):
 def run(args) -> int:
     from hybridhrl.evaluate.seeds import train_seed
     from hybridhrl.train.checkpoint import CheckpointError
+    from hybridhrl.train.tensorboard import TensorBoardUnavailable
 
     try:
         config = build_config(args)
         if args.seeds is not None and args.seeds < 1:
             raise ValueError(f"--seeds = {args.seeds} must be >= 1")
+        if args.tensorboard and not args.out:
+            raise ValueError("--tensorboard needs --out (the events go to OUT/tensorboard)")
     except (ValueError, TypeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     from hybridhrl.train.driver import run_training
 
     seed = train_seed(0) if args.seed is None else args.seed
+    tb_dir = f"{args.out}/tensorboard" if args.tensorboard else None
     try:
         summary = run_training(config, args.out, seed=seed, resume=args.resume,
-                               progress=not args.no_progress, final_eval=not args.no_eval)
-    except CheckpointError as err:
+                               progress=not args.no_progress, final_eval=not args.no_eval,
+                               tensorboard_dir=tb_dir)
+    except (CheckpointError, TensorBoardUnavailable) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     fe = summary.get("final_eval")

@@ -204,12 +204,28 @@ def _load_best(out, trainer):
 # ---------------------------------------------------------------------------- main loop
 def run_training(config: TrainConfig, out_dir=None, *, seed: int = 0, resume: bool = False,
                  progress: bool = True, max_chunks: int | None = None,
-                 final_eval: bool = True, log=print) -> dict:
+                 final_eval: bool = True, tensorboard_dir=None, log=print) -> dict:
     """Train `config.num_seeds` seeds side by side; returns a summary dict.
 
     `max_chunks` stops after that many chunks in this call (as if interrupted; the state
     checkpoint is written first), so that a later `resume=True` call finishes the run.
+    `tensorboard_dir` also writes the curves there as TensorBoard scalars
+    (hybridhrl.train.tensorboard; needs tensorboardX).
     """
+    tb = None
+    if tensorboard_dir is not None:
+        from hybridhrl.train.tensorboard import TensorBoardLog
+
+        tb = TensorBoardLog(tensorboard_dir, config.num_seeds)  # fails before any work
+    try:
+        return _run_training(config, out_dir, seed, resume, progress, max_chunks, final_eval,
+                             tb, log)
+    finally:
+        if tb is not None:
+            tb.close()
+
+
+def _run_training(config, out_dir, seed, resume, progress, max_chunks, final_eval, tb, log):
     trainer = make_train(config)
     out = Path(out_dir) if out_dir is not None else None
     state_path = out / "state.ckpt" if out else None
@@ -254,6 +270,8 @@ def run_training(config: TrainConfig, out_dir=None, *, seed: int = 0, resume: bo
             if config.select_best:
                 best = _update_best(best, state.nets, ev, chunk, out, config)
         rows += new_rows
+        if tb is not None:
+            tb.write(new_rows)
         chunks_run += 1  # noqa: SIM113
         last_chunk = chunk
         if out is not None:

@@ -1,0 +1,102 @@
+"""Training curves as TensorBoard scalars (optional: `pip install 'hybridhrl[tensorboard]'`).
+
+One run folder per seed (`LOG_DIR/seed{s}`), so TensorBoard overlays the seeds; the x axis is
+the environment steps per seed. Tags: `train/<outcome or reward>`, `test/<metric>` (held-out
+evaluations), `loss/<layer>`, `explore/epsilon`. The rows are `curves.csv`'s
+(hybridhrl.train.driver.chunk_rows), so an old run can be exported after the fact:
+
+    python -m hybridhrl.train.tensorboard runs/lt          # -> runs/lt/tensorboard/seed*/
+    tensorboard --logdir runs/lt/tensorboard
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+INSTALL_HINT = "pip install 'hybridhrl[tensorboard]' (tensorboardX)"
+_NOT_SCALARS = {"chunk", "seed", "steps", "env_steps", "wall_s"}
+
+
+class TensorBoardUnavailable(RuntimeError):
+    """tensorboardX is not installed."""
+
+
+def tag_of(column: str) -> str:
+    """TensorBoard tag of a curves.csv column, e.g. 'test_success' -> 'test/success'."""
+    if column.startswith("test_"):
+        return "test/" + column[len("test_"):]
+    if column.startswith("loss"):
+        return "loss/" + (column[len("loss_"):] or "total")
+    if column == "epsilon":
+        return "explore/epsilon"
+    return "train/" + column
+
+
+class TensorBoardLog:
+    """Writes curves.csv rows as scalars, one event folder per seed."""
+
+    def __init__(self, log_dir, num_seeds: int):
+        try:
+            from tensorboardX import SummaryWriter
+        except ImportError as err:
+            raise TensorBoardUnavailable(
+                f"TensorBoard logging needs tensorboardX: {INSTALL_HINT}") from err
+        self.log_dir = Path(log_dir)
+        self._writers = [SummaryWriter(str(self.log_dir / f"seed{s}")) for s in range(num_seeds)]
+
+    def write(self, rows: list[dict]) -> None:
+        """Add every numeric column of `rows` (dicts with 'seed' and 'env_steps')."""
+        for row in rows:
+            writer = self._writers[int(row["seed"])]
+            step = int(float(row["env_steps"]))
+            for column, value in row.items():
+                if column in _NOT_SCALARS or value in (None, ""):
+                    continue
+                writer.add_scalar(tag_of(column), float(value), step)
+        for writer in self._writers:
+            writer.flush()
+
+    def close(self) -> None:
+        for writer in self._writers:
+            writer.close()
+
+
+def export_run(run_dir, log_dir=None) -> Path:
+    """Write `run_dir/curves.csv` as TensorBoard events (default `run_dir/tensorboard`)."""
+    from hybridhrl.train.driver import read_csv
+
+    run_dir = Path(run_dir)
+    curves = run_dir / "curves.csv"
+    if not curves.is_file():
+        raise FileNotFoundError(
+            f"no curves.csv in {str(run_dir)!r} (is it a `train --out` folder?)")
+    rows = read_csv(curves)
+    log_dir = Path(log_dir) if log_dir is not None else run_dir / "tensorboard"
+    num_seeds = 1 + max((int(r["seed"]) for r in rows), default=0)
+    log = TensorBoardLog(log_dir, num_seeds)
+    try:
+        log.write(rows)
+    finally:
+        log.close()
+    return log_dir
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m hybridhrl.train.tensorboard",
+                                description="export a training run's curves.csv to TensorBoard")
+    p.add_argument("run_dir", help="a `hybridhrl train --out` folder")
+    p.add_argument("--log-dir", default=None, help="default: RUN_DIR/tensorboard")
+    args = p.parse_args(argv)
+    try:
+        out = export_run(args.run_dir, args.log_dir)
+    except (FileNotFoundError, TensorBoardUnavailable, ValueError, KeyError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {out} (tensorboard --logdir {out})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
