@@ -113,3 +113,23 @@ def test_policy_checkpoint_loads_as_policy(tmp_path, tiny, trained):
     assert jnp.array_equal(pol.nets.behavior.mlp.layers[0].weight, w_saved)
     with pytest.raises(ValueError, match="seed"):
         load_policy_checkpoint(path, seed=5)
+
+
+def test_checkpoint_of_another_observation_is_evaluated_with_it(tmp_path, tiny):
+    """A `conflict`-observation policy gets its own observation from the harness and render."""
+    from hybridhrl.commands.policies import policy_env
+    from hybridhrl.evaluate.harness import evaluate_policy
+    from hybridhrl.evaluate.policies import env_for, load_policy
+    from hybridhrl.train.driver import policy_header
+
+    config = tiny.replace(observation="conflict", num_seeds=1)
+    trainer = make_train(config)
+    state = trainer.init(seed_keys(0, 1))
+    path = tmp_path / "p.ckpt"
+    ckpt.save(path, state.nets, policy_header(config, "policy", 0, 0))
+    pol = load_policy(str(path), config.scenario)
+    assert env_for(config.scenario, pol).observation_size == 30
+    assert policy_env(str(path), config.scenario).config.observation == "conflict"
+    assert policy_env(str(tmp_path), config.scenario).config.observation == "paper"
+    res = evaluate_policy(config.scenario, pol, episodes=2)
+    assert res["episodes"] == 2

@@ -182,6 +182,9 @@ class HybridPolicy(eqx.Module):
     spec: AgentSpec = eqx.field(static=True)
     ctrl: ControllerParams = ControllerParams()
     name: str = eqx.field(static=True, default="hybrid")
+    # The observation mode the networks read (hybridhrl.env.observation); evaluation builds
+    # the env with it.
+    observation: str = eqx.field(static=True, default="paper")
 
     def init(self, key, obs, env_state, env_params):
         del key, obs, env_state, env_params

@@ -10,6 +10,7 @@ may keep Python-side state for one episode: call `resolve_policy` once per episo
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -135,6 +136,20 @@ def resolve_policy(name: str | None, env, params) -> Callable:
     if name in POLICY_FACTORIES or not name.isidentifier():  # evaluation names, checkpoints
         return from_policy(load_policy(name, env.config.scenario), params)
     raise ValueError(f"--policy {name!r} is unknown; choose one of {sorted(POLICIES)}")
+
+
+def policy_env(name: str | None, scenario: str):
+    """The env to drive `name` in: a checkpoint's own observation mode, else the paper's."""
+    from hybridhrl.env import IntersectionEnv
+
+    observation = "paper"
+    path = Path(str(name or ""))
+    if path.suffix == ".ckpt" or (path.is_dir() and (path / "policy.ckpt").is_file()):
+        from hybridhrl.train.checkpoint import read_header
+
+        ckpt_path = path / "policy.ckpt" if path.is_dir() else path
+        observation = read_header(ckpt_path)["config"].get("observation", "paper")
+    return IntersectionEnv(scenario, observation=observation)
 
 
 def option_caption(scenario: str) -> Callable:

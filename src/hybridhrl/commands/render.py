@@ -40,8 +40,7 @@ def run(args) -> int:
 
     import jax
 
-    from hybridhrl.commands.policies import option_caption, resolve_policy
-    from hybridhrl.env import IntersectionEnv
+    from hybridhrl.commands.policies import option_caption, policy_env, resolve_policy
     from hybridhrl.env.render import (
         DEFAULT_VIEW,
         View,
@@ -52,7 +51,7 @@ def run(args) -> int:
 
     check_writer(path)
 
-    env = IntersectionEnv(scenario)
+    env = policy_env(args.policy, scenario)
     params = env.default_params
     policy_fn = resolve_policy(args.policy, env, params)
     scale = DEFAULT_VIEW.pixels_per_metre * args.size / 640 if args.scale is None else args.scale

@@ -26,7 +26,7 @@ import numpy as np
 
 from hybridhrl.agents.rule import RulePolicy, RuleThresholds
 from hybridhrl.env.env import IntersectionEnv
-from hybridhrl.evaluate.policies import load_policy
+from hybridhrl.evaluate.policies import env_for, load_policy
 from hybridhrl.evaluate.rollout import SUCCESS, as_dynamic, case_keys, rollout
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 from hybridhrl.evaluate.sweep import density_params
@@ -63,7 +63,7 @@ def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
     is_gs = name == "go_straight"
     versus = None
     if policy is not None:
-        rec, _ = rollout(env, policy, params, keys)
+        rec, _ = rollout(env_for(name, policy), policy, params, keys)  # same cases
         won = np.asarray(rec.outcome) == SUCCESS
         versus = {
             "success": float(won.mean()),

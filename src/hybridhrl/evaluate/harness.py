@@ -15,9 +15,9 @@ import jax
 import numpy as np
 
 from hybridhrl._io import atomic_write_json
-from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.metrics import summarize
+from hybridhrl.evaluate.policies import env_for
 from hybridhrl.evaluate.rollout import OUTCOMES, case_keys, rollout
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 from hybridhrl.scenarios.base import canonical_name
@@ -60,7 +60,7 @@ def evaluate_policy(scenario: str, policy, *, policy_name: str | None = None,
                     env=None, chunk: int | None = None, progress=None) -> dict:
     """Roll `policy` out on `episodes` test cases of `seed`; returns the result document."""
     name = canonical_name(scenario)
-    env = IntersectionEnv(name) if env is None else env
+    env = env_for(name, policy) if env is None else env
     params = default_params(name) if params is None else params
     keys = case_keys(seed, episodes)
     t0 = time.perf_counter()

@@ -36,10 +36,19 @@ def _checkpoint(path: str, scenario: str):
     if header["scenario"] != scenario:
         raise ValueError(f"checkpoint {str(p)!r} was trained on {header['scenario']!r}; "
                          f"evaluate it with --scenario {header['scenario'].replace('_', '-')}")
-    if header["config"].get("observation", "paper") != "paper":
-        raise ValueError(f"checkpoint {str(p)!r} uses the {header['config']['observation']!r} "
-                         "observation; the evaluation harness feeds the paper observation")
     return policy
+
+
+def observation_of(policy) -> str:
+    """The observation mode `policy` reads ('paper' unless it says otherwise)."""
+    return getattr(policy, "observation", "paper")
+
+
+def env_for(scenario: str, policy):
+    """The `IntersectionEnv` of `scenario` that feeds `policy` its observation."""
+    from hybridhrl.env.env import IntersectionEnv
+
+    return IntersectionEnv(canonical_name(scenario), observation=observation_of(policy))
 
 
 def policy_names() -> list[str]:

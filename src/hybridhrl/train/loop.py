@@ -148,7 +148,8 @@ class Trainer:
 
     # ------------------------------------------------------------------ state
     def policy(self, nets) -> HybridPolicy:
-        return HybridPolicy(nets=nets, spec=self.spec, ctrl=self.ctrl, name=self.config.agent)
+        return HybridPolicy(nets=nets, spec=self.spec, ctrl=self.ctrl, name=self.config.agent,
+                            observation=self.config.observation)
 
     def _rule(self, thresholds=None):
         return rule_mod.RulePolicy(self.config.scenario,
