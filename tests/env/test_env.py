@@ -365,9 +365,12 @@ def test_conflict_observation_appends_clipped_gaps_and_zero_padding(scenario):
     obs, _ = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
     base, _ = jax.vmap(paper.reset, in_axes=(0, None))(keys, params)
     assert obs.shape == (64, 30) and env.observation_size == 30
-    np.testing.assert_array_equal(obs[:, :24], base)  # the paper features first, unchanged
+    # The paper's features come first; the left turn's conflict targets may be other cars
+    # (they include the oncoming left-turners), go straight's are the same roles.
+    same = slice(0, 24) if scenario == "go_straight" else slice(0, 6)
+    np.testing.assert_array_equal(obs[:, same], base[:, same])
     gaps = np.asarray(obs[:, 24:]).reshape(64, 3, 2)
-    present = np.asarray(base[:, 6:24]).reshape(64, 3, 6)[..., 0] > 0
+    present = np.asarray(obs[:, 6:24]).reshape(64, 3, 6)[..., 0] > 0
     assert present.any() and (~present).any()
     assert np.all(np.abs(gaps) <= 2.0)
     assert np.all(gaps[~present] == 0.0) and np.any(gaps[present] != 0.0)

@@ -12,7 +12,7 @@ from hybridhrl.env.env import layout_of
 from hybridhrl.scenarios import SCENARIO_NAMES, get_scenario
 from hybridhrl.scenarios.base import NO_LANE
 from hybridhrl.scenarios.go_straight import ego_lane, lane_centre_x
-from hybridhrl.scenarios.left_turn import conflict_distance
+from hybridhrl.scenarios.left_turn import EGO_ROUTE, conflict_distance
 from hybridhrl.sim.collision import box_off_road, boxes_overlap
 from hybridhrl.sim.layout import (
     LEFT_TURN,
@@ -20,6 +20,7 @@ from hybridhrl.sim.layout import (
     ROUTES_PER_ARM,
     SOUTH,
     STRAIGHT_OUTER,
+    pose_on_route,
     route_id,
 )
 from hybridhrl.sim.vehicles import vehicle_poses
@@ -181,9 +182,11 @@ def test_zero_density_gives_empty_roads_and_padded_targets():
 
 
 def test_left_turn_conflict_gaps_match_the_turn_geometry():
-    """ego_gap: the entry straight plus R * acos((H - (k + 1/2) w) / R) on the arc, R = H + w/2,
-    minus the ego's distance travelled; car_gap is the conflict distance."""
-    env, params, state = resets("left_turn", 64)
+    """ego_gap: the entry straight plus R * acos((H - (k + 1/2) w) / R) on the arc for lane k,
+    R pi / 4 for an opposing left-turner (the arcs pass closest mid-way; checked by brute
+    force), R = H + w/2, minus the ego's distance travelled; car_gap is the conflict distance.
+    The `conflict` targets include the opposing left-turners, the paper's never do."""
+    env, params, state = resets("left_turn", 256)
     layout = layout_of(params)
     scenario = get_scenario("left_turn")
     w, h = float(layout.lane_width), float(layout.box_half)
@@ -191,19 +194,34 @@ def test_left_turn_conflict_gaps_match_the_turn_geometry():
     entry = float(layout.arm_length) - h
 
     def one(s):
-        idx, present = scenario.targets(layout, s.ego, s.vehicles, s.task)
+        idx, present = scenario.targets(layout, s.ego, s.vehicles, s.task, "conflict")
+        paper_idx, paper_present = scenario.targets(layout, s.ego, s.vehicles, s.task)
         car_gap, ego_gap = scenario.conflict_gaps(layout, s.ego, s.vehicles, idx)
-        dist, _ = conflict_distance(layout, s.vehicles)
-        return idx, present, car_gap, ego_gap, dist[idx]
+        dist, _ = conflict_distance(layout, s.vehicles, turners=True)
+        return idx, present, car_gap, ego_gap, dist[idx], paper_idx, paper_present
 
-    idx, present, car_gap, ego_gap, dist = map(np.asarray, jax.vmap(one)(state))
+    idx, present, car_gap, ego_gap, dist, paper_idx, paper_present = map(
+        np.asarray, jax.vmap(one)(state))
     np.testing.assert_array_equal(car_gap, dist)
-    lane = (np.asarray(state.vehicles.route) % ROUTES_PER_ARM == STRAIGHT_OUTER).astype(int)
-    lane = np.take_along_axis(lane, idx, axis=1)
+    kind = np.asarray(state.vehicles.route) % ROUTES_PER_ARM
+    target_kind = np.take_along_axis(kind, idx, axis=1)
+    lane = (target_kind == STRAIGHT_OUTER).astype(int)
+    arc = np.where(target_kind == LEFT_TURN, 0.25 * np.pi,
+                   np.arccos((h - (lane + 0.5) * w) / radius))
     s_ego = np.asarray(state.ego.y) + float(layout.arm_length)  # heading north on the entry
-    expected = entry + radius * np.arccos((h - (lane + 0.5) * w) / radius) - s_ego[:, None]
+    expected = entry + radius * arc - s_ego[:, None]
     np.testing.assert_allclose(ego_gap[present], expected[present], atol=1e-3)
-    assert np.any(present & (lane == 1)) and np.any(present & (lane == 0))
+    for k in (0, 1, LEFT_TURN):
+        assert np.any(present & (target_kind == k)), k
+    assert not np.any(paper_present & (np.take_along_axis(kind, paper_idx, 1) == LEFT_TURN))
+    # Brute force: the two left-turn arcs pass closest at the middle of both.
+    s = np.linspace(0.0, 2.0 * entry + 0.5 * np.pi * radius, 2001)
+    ego_xy = np.stack(pose_on_route(layout.routes, jnp.full(s.shape, EGO_ROUTE), s)[:2], -1)
+    opp = route_id(NORTH, LEFT_TURN)
+    opp_xy = np.stack(pose_on_route(layout.routes, jnp.full(s.shape, opp), s)[:2], -1)
+    gap = np.linalg.norm(ego_xy[:, None] - opp_xy[None], axis=-1)
+    i, j = np.unravel_index(np.argmin(gap), gap.shape)
+    np.testing.assert_allclose([s[i], s[j]], entry + 0.25 * np.pi * radius, atol=0.1)
 
 
 def test_go_straight_conflict_gaps_are_road_and_lane_offsets():

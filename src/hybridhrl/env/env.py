@@ -139,7 +139,8 @@ class IntersectionEnv:
         evx, evy = ego.speed * jnp.cos(ego.heading), ego.speed * jnp.sin(ego.heading)
         radius = 0.5 * (params.ego.width + veh.width) + TTC_MARGIN
         ttc_all = time_to_collision(ego.x, ego.y, evx, evy, vx, vy, vvx, vvy, radius)
-        idx, present = self.scenario.targets(layout, ego, veh, state.task)
+        idx, present = self.scenario.targets(layout, ego, veh, state.task,
+                                             self.config.observation)
         dx, dy = vx[idx] - ego.x, vy[idx] - ego.y
         c, s = jnp.cos(ego.heading), jnp.sin(ego.heading)
         tgt = {

@@ -159,7 +159,8 @@ def _scene_arrays(env, state, params):
     """Everything a frame needs from a state, computed on device in one call."""
     layout = layout_of(params)
     vx, vy, vh = vehicle_poses(layout, state.vehicles)
-    idx, present = env.scenario.targets(layout, state.ego, state.vehicles, state.task)
+    idx, present = env.scenario.targets(layout, state.ego, state.vehicles, state.task,
+                                        env.config.observation)
     time = state.step.astype(jnp.float32) * params.dt
     return {
         "vx": vx, "vy": vy, "vh": vh,

@@ -142,8 +142,11 @@ class GoStraight:
         )
         return ego, veh, Task(start_lane=start_lane, blocked_lane=blocked)
 
-    def targets(self, layout: Layout, ego: EgoState, veh: Vehicles, task: Task):
-        """(idx, present), shape (3,): ego-lane leader, adjacent leader, adjacent follower."""
+    def targets(self, layout: Layout, ego: EgoState, veh: Vehicles, task: Task,
+                observation: str = "paper"):
+        """(idx, present), shape (3,): ego-lane leader, adjacent leader, adjacent follower
+        (the same roles for every observation mode)."""
+        del observation
         own = ego_lane(layout, ego)
         lead, lead_ok, _, _ = lane_neighbours(layout, ego, veh, own)
         adj_lead, adj_lead_ok, adj_follow, adj_follow_ok = lane_neighbours(

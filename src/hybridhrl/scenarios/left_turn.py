@@ -7,7 +7,9 @@ they re-enter upstream after leaving, so the flow lasts the whole episode.
 Goal: the inner westbound exit lane.
 
 Target roles: the three straight oncoming cars nearest to their conflict point with the ego's
-turn path that have not yet cleared it, nearest first.
+turn path that have not yet cleared it, nearest first. The `conflict` observation also ranks
+the oncoming left-turners: their arc passes the ego's in the middle of the box, 0.66 lane widths
+apart centre to centre, so two cars side by side there clear each other by well under a metre.
 """
 
 from __future__ import annotations
@@ -64,19 +66,29 @@ def ego_conflict_s(layout: Layout, lane_index):
     return r.len_entry + radius * angle
 
 
-def conflict_distance(layout: Layout, veh: Vehicles):
+def passing_s(layout: Layout):
+    """Arc length where two opposing left turns pass closest, the middle of either arc [m]."""
+    r = jax_tree_take(layout.routes, EGO_ROUTE)
+    return r.len_entry + 0.25 * jnp.pi * r.radius
+
+
+def conflict_distance(layout: Layout, veh: Vehicles, turners: bool = False):
     """Distance of each car's centre to its conflict point with the ego path [m], shape (N,).
 
-    Positive while approaching. Only straight cars from the north arm cross the ego's turn;
-    every other slot gets +inf-like FREE distance and `crosses` False.
+    Positive while approaching. The straight cars from the north arm cross the ego's turn;
+    with `turners` the north arm's left-turners count too, their conflict point being where
+    they pass the ego's arc (`passing_s`). Every other slot gets +inf-like FREE distance and
+    `crosses` False.
 
     Returns (distance, crosses).
     """
     kind = veh.route % ROUTES_PER_ARM
     arm = veh.route // ROUTES_PER_ARM
-    crosses = veh.valid & (arm == NORTH) & ((kind == STRAIGHT_INNER) | (kind == STRAIGHT_OUTER))
+    straight = (kind == STRAIGHT_INNER) | (kind == STRAIGHT_OUTER)
+    turning = (kind == LEFT_TURN) & turners
+    crosses = veh.valid & (arm == NORTH) & (straight | turning)
     lane = jnp.where(kind == STRAIGHT_OUTER, 1, 0)
-    s_conf = layout.arm_length - conflict_y(layout, lane)
+    s_conf = jnp.where(turning, passing_s(layout), layout.arm_length - conflict_y(layout, lane))
     return jnp.where(crosses, s_conf - veh.s, 1e4), crosses
 
 
@@ -129,9 +141,11 @@ class LeftTurn:
         task = Task(start_lane=jnp.int32(0), blocked_lane=jnp.int32(NO_LANE))
         return ego, veh, task
 
-    def targets(self, layout: Layout, ego: EgoState, veh: Vehicles, task: Task):
-        """(idx, present), shape (3,): nearest straight oncoming cars not past the conflict."""
-        dist, crosses = conflict_distance(layout, veh)
+    def targets(self, layout: Layout, ego: EgoState, veh: Vehicles, task: Task,
+                observation: str = "paper"):
+        """(idx, present), shape (3,): nearest straight oncoming cars not past the conflict
+        (and left-turners for the `conflict` observation)."""
+        dist, crosses = conflict_distance(layout, veh, turners=observation == "conflict")
         approaching = crosses & (dist > -(0.5 * veh.length + CLEARED_MARGIN))
         return nearest_by(dist, approaching, NUM_TARGETS)
 
@@ -140,12 +154,15 @@ class LeftTurn:
 
         car_gap: the car's centre to its conflict point with the ego's turn path, along its
         route (negative once past); ego_gap: the ego's centre to the same point along the
-        turn path (negative once past). Which lane a car is in decides where the ego meets it.
+        turn path (negative once past). Which lane a car is in decides where the ego meets it;
+        an opposing left-turner meets it in the middle of the arc (`passing_s`).
         """
-        dist, _ = conflict_distance(layout, veh)
-        lane = jnp.where(veh.route[idx] % ROUTES_PER_ARM == STRAIGHT_OUTER, 1, 0)
+        dist, _ = conflict_distance(layout, veh, turners=True)
+        kind = veh.route[idx] % ROUTES_PER_ARM
+        lane = jnp.where(kind == STRAIGHT_OUTER, 1, 0)
+        s_conf = jnp.where(kind == LEFT_TURN, passing_s(layout), ego_conflict_s(layout, lane))
         s_ego, _, _ = project_to_route(layout.routes, jnp.int32(EGO_ROUTE), ego.x, ego.y)
-        return dist[idx], ego_conflict_s(layout, lane) - s_ego
+        return dist[idx], s_conf - s_ego
 
     def success(self, layout: Layout, ego: EgoState, goal_distance, heading_tol):
         w = layout.lane_width
