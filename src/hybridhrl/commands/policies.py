@@ -10,7 +10,6 @@ may keep Python-side state for one episode: call `resolve_policy` once per episo
 from __future__ import annotations
 
 from collections.abc import Callable
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -141,14 +140,14 @@ def resolve_policy(name: str | None, env, params) -> Callable:
 def policy_env(name: str | None, scenario: str):
     """The env to drive `name` in: a checkpoint's own observation mode, else the paper's."""
     from hybridhrl.env import IntersectionEnv
+    from hybridhrl.evaluate.policies import checkpoint_file
 
     observation = "paper"
-    path = Path(str(name or ""))
-    if path.suffix == ".ckpt" or (path.is_dir() and (path / "policy.ckpt").is_file()):
+    path = None if (name or DEFAULT_POLICY) in POLICIES else checkpoint_file(name)
+    if path is not None and path.is_file():  # a missing file fails in `resolve_policy`
         from hybridhrl.train.checkpoint import read_header
 
-        ckpt_path = path / "policy.ckpt" if path.is_dir() else path
-        observation = read_header(ckpt_path)["config"].get("observation", "paper")
+        observation = read_header(path)["config"].get("observation", "paper")
     return IntersectionEnv(scenario, observation=observation)
 
 

@@ -24,14 +24,21 @@ def _rule(scenario: str):
 POLICY_FACTORIES: dict[str, Callable] = {"rule": _rule}
 
 
-def _checkpoint(path: str, scenario: str):
-    """A trained agent from `hybridhrl train` output: a .ckpt file or its --out folder
-    (policy.ckpt inside); `PATH.ckpt` loads training seed 0."""
+def checkpoint_file(name_or_path: str) -> Path | None:
+    """The checkpoint file `name_or_path` names: a .ckpt file, or a `hybridhrl train --out`
+    folder (its policy.ckpt); None for a policy name."""
+    if name_or_path in POLICY_FACTORIES:
+        return None
+    p = Path(str(name_or_path))
+    if p.is_dir():
+        return p / "policy.ckpt"
+    return p if p.suffix == ".ckpt" else None
+
+
+def _checkpoint(p: Path, scenario: str):
+    """A trained agent from `hybridhrl train` output (`checkpoint_file`); training seed 0."""
     from hybridhrl.train.driver import load_policy_checkpoint
 
-    p = Path(path)
-    if p.is_dir():
-        p = p / "policy.ckpt"
     policy, header = load_policy_checkpoint(p)
     if header["scenario"] != scenario:
         raise ValueError(f"checkpoint {str(p)!r} was trained on {header['scenario']!r}; "
@@ -66,6 +73,7 @@ def load_policy(name_or_path: str, scenario: str):
                          f"{sorted(s.replace('_', '-') for s in SCENARIO_NAMES)}")
     if name_or_path in POLICY_FACTORIES:
         return POLICY_FACTORIES[name_or_path](name)
-    if str(name_or_path).endswith(".ckpt") or Path(str(name_or_path)).is_dir():
-        return _checkpoint(str(name_or_path), name)
+    path = checkpoint_file(name_or_path)
+    if path is not None:
+        return _checkpoint(path, name)
     raise ValueError(f"unknown policy {name_or_path!r}; choose one of {policy_names()}")
