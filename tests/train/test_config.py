@@ -46,3 +46,25 @@ def test_overrides_merge_nested():
     assert c.exploration.eta == 0.9 and c.num_envs == 3
     assert c.exploration.period_episodes == load_preset("smoke").exploration.period_episodes
     assert hash(c) == hash(from_dict(c.to_dict()))
+
+
+def test_preset_base_merges_under_it(tmp_path):
+    child = tmp_path / "child.json"
+    child.write_text('{"base": "paper", "_doc": "x", "batch_size": 64,'
+                     ' "per_scenario": {"left_turn": {"env_overrides": {"density": 50}}}}')
+    base, c = load_preset("paper"), load_preset(str(child))
+    assert c.batch_size == 64
+    assert c.env_overrides == {**base.env_overrides, "density": 50}
+    assert c.total_steps == base.total_steps  # kept from the base's per_scenario block
+    assert c.replace(batch_size=base.batch_size, env_overrides=base.env_overrides) == base
+
+
+def test_preset_base_cycle_and_bad_base_are_refused(tmp_path):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(f'{{"base": "{b}"}}')
+    b.write_text(f'{{"base": "{a}"}}')
+    with pytest.raises(ValueError, match="comes back to itself"):
+        load_preset(str(a))
+    a.write_text('{"base": 3}')
+    with pytest.raises(ValueError, match="base = 3"):
+        load_preset(str(a))

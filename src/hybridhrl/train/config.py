@@ -2,9 +2,10 @@
 
 A `TrainConfig` fixes everything that shapes the compiled training program (static: sizes,
 bins, steps) plus the numeric knobs. Presets are JSON files named after the preset (`smoke`,
-`quick`, `paper`) holding a partial config (nested dicts); `load_preset(name, **overrides)`
-fills the rest from the defaults below. Per-scenario overrides live under the key
-`"per_scenario": {"left_turn": {...}, "go_straight": {...}}`.
+`quick`, `paper`, `paper-conflict`) holding a partial config (nested dicts);
+`load_preset(name, **overrides)` fills the rest from the defaults below. Per-scenario overrides
+live under the key `"per_scenario": {"left_turn": {...}, "go_straight": {...}}`; a preset
+may start from another one, named in `"base"`.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ AGENTS = ("hybrid2", "hybrid3", "ddqn", "hybrid2-noheur")
 ARCHITECTURE = {"hybrid2": "hybrid2", "hybrid3": "hybrid3", "ddqn": "ddqn",
                 "hybrid2-noheur": "hybrid2"}
 EXPLORATION_READINGS = ("paper_box", "paper_text")
-PRESETS = ("smoke", "quick", "paper")
+PRESETS = ("smoke", "quick", "paper", "paper-conflict")
 PRESET_DIRS = (
     Path(__file__).resolve().parents[3] / "configs",  # repository checkout
     Path(__file__).resolve().parents[1] / "configs",  # installed package data
@@ -292,11 +293,28 @@ def preset_path(name: str) -> Path:
     raise ValueError(f"preset = {name!r} is not allowed; choose one of {list(PRESETS)}")
 
 
+def _read_preset(name: str, seen: tuple = ()) -> dict:
+    """The raw dict of preset `name` (a name or a JSON path), its `"base"` preset merged under
+    it (the keys starting with '_' are comments and dropped)."""
+    path = Path(name) if name.endswith(".json") else preset_path(name)
+    if path.resolve() in seen:
+        raise ValueError(f"preset {name!r}: its 'base' chain comes back to itself")
+    raw = {k: v for k, v in json.loads(path.read_text()).items() if not k.startswith("_")}
+    base = raw.pop("base", None)
+    if base is None:
+        return raw
+    if not isinstance(base, str):
+        raise ValueError(f"preset {name!r}: base = {base!r} must be a preset name or JSON path")
+    return _merge(_read_preset(base, (*seen, path.resolve())), raw)
+
+
 def load_preset(name: str, scenario: str = "left_turn", agent: str = "hybrid2",
                 **overrides) -> TrainConfig:
-    """The preset `name` ('smoke', 'quick', 'paper' or a JSON path) for scenario and agent."""
-    path = Path(name) if name.endswith(".json") else preset_path(name)
-    raw = {k: v for k, v in json.loads(path.read_text()).items() if not k.startswith("_")}
+    """The preset `name` (one of PRESETS or a JSON path) for scenario and agent.
+
+    A preset may name another in `"base"`: it then holds only what it changes (nested dicts,
+    `per_scenario` included, merge key by key)."""
+    raw = _read_preset(name)
     scenario = canonical_name(scenario)
     per_scen = raw.pop("per_scenario", {}).get(scenario, {})
     per_agent = raw.pop("per_agent", {}).get(agent, {})
