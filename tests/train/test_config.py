@@ -68,3 +68,13 @@ def test_preset_base_cycle_and_bad_base_are_refused(tmp_path):
     a.write_text('{"base": 3}')
     with pytest.raises(ValueError, match="base = 3"):
         load_preset(str(a))
+
+
+def test_per_agent_block_inside_a_scenario_applies_there_alone():
+    def diff(scenario, agent):
+        a, b = load_preset("paper", scenario, agent), load_preset("paper-conflict", scenario, agent)
+        return {k: v for k, v in b.to_dict().items() if a.to_dict()[k] != v}
+    assert diff("left_turn", "hybrid2") == {"observation": "conflict",
+                                            "replay_capacity": 1_280_000}
+    for scenario, agent in (("left_turn", "hybrid3"), ("go_straight", "hybrid2")):
+        assert diff(scenario, agent) == {"observation": "conflict"}

@@ -313,10 +313,12 @@ def load_preset(name: str, scenario: str = "left_turn", agent: str = "hybrid2",
     """The preset `name` (one of PRESETS or a JSON path) for scenario and agent.
 
     A preset may name another in `"base"`: it then holds only what it changes (nested dicts,
-    `per_scenario` included, merge key by key)."""
+    `per_scenario` included, merge key by key). `"per_agent": {"hybrid2": {...}}` blocks may
+    sit at the top or inside a scenario's block (then they apply to that scenario alone)."""
     raw = _read_preset(name)
     scenario = canonical_name(scenario)
     per_scen = raw.pop("per_scenario", {}).get(scenario, {})
-    per_agent = raw.pop("per_agent", {}).get(agent, {})
-    merged = _merge(_merge(_merge(raw, per_scen), per_agent), overrides)
+    merged = _merge(raw, per_scen)
+    per_agent = merged.pop("per_agent", {}).get(agent, {})
+    merged = _merge(_merge(merged, per_agent), overrides)
     return from_dict({**merged, "scenario": scenario, "agent": agent})
