@@ -106,6 +106,29 @@ def test_resume_with_other_config_refused(tmp_path, tiny):
                      final_eval=False, log=lambda *a: None)
 
 
+def test_a_finished_run_trains_on_to_a_larger_total_steps_exactly(tmp_path, tiny):
+    import pytest
+
+    from hybridhrl.train.checkpoint import CheckpointError
+
+    short = tiny.replace(total_steps=2 * tiny.chunk_steps)
+    assert run_training(short, tmp_path / "cut", seed=5, progress=False, final_eval=False,
+                        log=lambda *a: None)["finished"]
+    longer = run_training(tiny, tmp_path / "cut", seed=5, progress=False, final_eval=False,
+                          resume=True, log=lambda *a: None)
+    full = run_training(tiny, tmp_path / "full", seed=5, progress=False, final_eval=False)
+    assert longer["finished"] and same(full["state"], longer["state"])
+    with pytest.raises(CheckpointError, match="--steps may only grow"):  # back to fewer
+        run_training(short, tmp_path / "cut", resume=True, progress=False, final_eval=False,
+                     log=lambda *a: None)
+    decaying = run_training(short.replace(lr_end_factor=0.5), tmp_path / "lr", seed=5,
+                            progress=False, final_eval=False, log=lambda *a: None)
+    assert decaying["finished"]
+    with pytest.raises(CheckpointError, match="another config"):  # its schedule would change
+        run_training(tiny.replace(lr_end_factor=0.5), tmp_path / "lr", resume=True,
+                     progress=False, final_eval=False, log=lambda *a: None)
+
+
 def test_select_best_keeps_validation_best_and_survives_resume(tmp_path, tiny):
     from hybridhrl.train.driver import load_policy_checkpoint
 

@@ -26,7 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None,
                    help="root seed of the run (default: hybridhrl.evaluate.seeds.train_seed(0))")
     p.add_argument("--out", default=None, help="output folder (checkpoints, curves, evaluation)")
-    p.add_argument("--resume", action="store_true", help="continue from --out/state.ckpt")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from --out/state.ckpt (an interrupted run; with a larger "
+                        "--steps, a finished run trains on)")
     p.add_argument("--steps", type=int, default=None, help="override total_steps (per env)")
     p.add_argument("--reading", default=None, choices=EXPLORATION_READINGS,
                    help="reading of epsilon in the heuristic exploration")

@@ -201,6 +201,21 @@ def _load_best(out, trainer):
             "nets": nets}
 
 
+def resumable_under(saved: dict | None, config: TrainConfig) -> bool:
+    """Whether a training state saved under the config dict `saved` may go on under `config`:
+    the same config, or the same with a larger `total_steps` (train on for longer) while the
+    step size is constant (a decaying one is scheduled over the saved run's length). Nothing
+    else in the compiled program depends on `total_steps`, so training on from the shorter
+    run gives the longer run exactly."""
+    if not isinstance(saved, dict):
+        return False
+    now = config.to_dict()
+    if saved == now:
+        return True
+    return (config.lr_end_factor == 1.0 and config.total_steps > saved.get("total_steps", 0)
+            and {**saved, "total_steps": config.total_steps} == now)
+
+
 # ---------------------------------------------------------------------------- main loop
 def run_training(config: TrainConfig, out_dir=None, *, seed: int = 0, resume: bool = False,
                  progress: bool = True, max_chunks: int | None = None,
@@ -233,10 +248,11 @@ def _run_training(config, out_dir, seed, resume, progress, max_chunks, final_eva
     start_chunk = 0
     if resume and state_path is not None and state_path.is_file():
         header = ckpt.read_header(state_path)
-        if header.get("config") != config.to_dict():
+        if not resumable_under(header.get("config"), config):
             raise ckpt.CheckpointError(
                 f"checkpoint {str(state_path)!r} was written for another config; resume with "
-                "the same preset and options, or use a fresh --out folder")
+                "the same preset and options (--steps may only grow), or use a fresh --out "
+                "folder")
         _, state = ckpt.load(state_path, state_like(trainer), kind="train_state")
         start_chunk = int(header["chunk"]) + 1
         rows = [r for r in read_csv(out / "curves.csv") if int(r["chunk"]) < start_chunk]
