@@ -32,10 +32,10 @@ def test_preset_round_trip(tmp_path):
 
 @pytest.mark.parametrize("scenario", ["left_turn", "go_straight"])
 def test_shipped_presets_match_the_code_defaults(scenario):
-    """The tuned thresholds live in configs/ (with their command) and as code defaults."""
+    """The tuned thresholds ship with the package (hybridhrl/configs, with their command) and
+    as code defaults."""
     path = tune.preset_path(scenario)
-    if not path.exists():
-        pytest.skip("no configs folder next to the package (installed without the repo)")
+    assert path.is_file() and path.parent.parent.name == "hybridhrl"
     doc = json.loads(path.read_text())
     assert doc["tuning"]["seed"] == TUNE_SEED != EVAL_SEED
     prefix = "lt_" if scenario == "left_turn" else "gs_"

@@ -78,3 +78,15 @@ def test_per_agent_block_inside_a_scenario_applies_there_alone():
                                             "replay_capacity": 1_280_000}
     for scenario, agent in (("left_turn", "hybrid3"), ("go_straight", "hybrid2")):
         assert diff(scenario, agent) == {"observation": "conflict"}
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_presets_are_package_data(name):
+    """Inside the package (pyproject's package-data), so a non-editable install has them."""
+    from pathlib import Path
+
+    import hybridhrl
+    from hybridhrl.train.config import preset_path
+
+    package = Path(hybridhrl.__file__).resolve().parent
+    assert preset_path(name) == package / "configs" / f"{name}.json"

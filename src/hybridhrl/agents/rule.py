@@ -43,9 +43,9 @@ LC_DONE_HEADING = 0.1  # [rad] ... and with this heading error
 class RuleThresholds(eqx.Module):
     """Numeric thresholds of the rule.
 
-    The defaults are the tuned values of `configs/rule_left_turn.json` (lt_*) and
-    `configs/rule_go_straight.json` (gs_*), grid-searched for the mean return on the tuning
-    seeds by `python -m hybridhrl.evaluate.tune` at the calibrated densities.
+    The defaults are the tuned values of `hybridhrl/configs/rule_left_turn.json` (lt_*) and
+    `hybridhrl/configs/rule_go_straight.json` (gs_*), grid-searched for the mean return on the
+    tuning seeds by `python -m hybridhrl.evaluate.tune` at the calibrated densities.
     """
 
     lt_time_gap: float = 1.6  # left turn: smallest accepted |arrival-time difference| [s]

@@ -112,7 +112,7 @@ class EnvParams(eqx.Module):
 # vehicle slots the sustained flow saturates near 50 veh/km/lane, so above that the density
 # acts through the initial scene, and the return-tuned rule trades collisions for timeouts as
 # density grows, so its success levels off near 57-60 % from 85 veh/km/lane up (the sweep is
-# stored in configs/rule_left_turn.json). 90 gives the paper's collision share (~19 %).
+# stored in hybridhrl/configs/rule_left_turn.json). 90 gives the paper's collision share (~19 %).
 _SCENARIO_DEFAULTS = {
     "left_turn": {"density": 90.0, "min_spacing": 8.0, "entry_gap_mean": 11.0},
     "go_straight": {"ego_distance_min": 10.0, "ego_distance_max": 40.0, "ego_speed_max": 6.0,

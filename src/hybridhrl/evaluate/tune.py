@@ -2,12 +2,13 @@
 
 As in the paper, the thresholds maximize the mean return (the env's scalar reward summed over
 an episode) over a set of cases; here `episodes` cases from `TUNE_SEED`. The result is written
-as a preset (`configs/rule_<scenario>.json`) with the command that produced it:
+as a preset (`hybridhrl/configs/rule_<scenario>.json`) with the command that produced it:
 
-    python -m hybridhrl.evaluate.tune --scenario left-turn --out configs/rule_left_turn.json
+    python -m hybridhrl.evaluate.tune --scenario left-turn \
+        --out src/hybridhrl/configs/rule_left_turn.json
 
 The tuned values are also the defaults of `agents.rule.RuleThresholds` (a test keeps the two
-in step), so the rule works without the repository's configs folder.
+in step), so the rule works without the preset files.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from hybridhrl.evaluate.rollout import as_dynamic, case_keys, rollout
 from hybridhrl.evaluate.seeds import NUM_TEST_CASES, TUNE_SEED
 from hybridhrl.scenarios.base import canonical_name
 
-CONFIG_DIR = Path(__file__).resolve().parents[3] / "configs"
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"  # package data
 PRESET_VERSION = 1
 
 

@@ -1,4 +1,4 @@
-"""Typed, frozen training configuration and the named presets (configs/*.json).
+"""Typed, frozen training configuration and the named presets (hybridhrl/configs/*.json).
 
 A `TrainConfig` fixes everything that shapes the compiled training program (static: sizes,
 bins, steps) plus the numeric knobs. Presets are JSON files named after the preset (`smoke`,
@@ -24,10 +24,8 @@ ARCHITECTURE = {"hybrid2": "hybrid2", "hybrid3": "hybrid3", "ddqn": "ddqn",
                 "hybrid2-noheur": "hybrid2"}
 EXPLORATION_READINGS = ("paper_box", "paper_text")
 PRESETS = ("smoke", "quick", "paper", "paper-conflict")
-PRESET_DIRS = (
-    Path(__file__).resolve().parents[3] / "configs",  # repository checkout
-    Path(__file__).resolve().parents[1] / "configs",  # installed package data
-)
+# The presets are package data (src/hybridhrl/configs), so a non-editable install has them.
+PRESET_DIR = Path(__file__).resolve().parents[1] / "configs"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -286,10 +284,9 @@ def from_dict(d: dict) -> TrainConfig:
 
 
 def preset_path(name: str) -> Path:
-    for folder in PRESET_DIRS:
-        p = folder / f"{name}.json"
-        if p.is_file():
-            return p
+    p = PRESET_DIR / f"{name}.json"
+    if name in PRESETS and p.is_file():
+        return p
     raise ValueError(f"preset = {name!r} is not allowed; choose one of {list(PRESETS)}")
 
 

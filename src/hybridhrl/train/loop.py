@@ -105,7 +105,8 @@ def agent_spec(config: TrainConfig, obs_size: int) -> AgentSpec:
 
 
 def rule_thresholds(scenario: str):
-    """The rule's tuned thresholds (configs/rule_<scenario>.json; code defaults if absent)."""
+    """The rule's tuned thresholds (hybridhrl/configs/rule_<scenario>.json, else the code
+    defaults)."""
     from hybridhrl.evaluate.tune import load_preset  # noqa: PLC0415
 
     return load_preset(scenario)
