@@ -70,9 +70,13 @@ def test_preset_base_cycle_and_bad_base_are_refused(tmp_path):
         load_preset(str(a))
 
 
-def test_per_agent_block_inside_a_scenario_applies_there_alone():
+def test_per_agent_block_inside_a_scenario_applies_there_alone(tmp_path):
+    path = tmp_path / "p.json"
+    path.write_text('{"base": "paper-conflict", "per_scenario": {"left_turn":'
+                    ' {"per_agent": {"hybrid2": {"replay_capacity": 1280000}}}}}')
+
     def diff(scenario, agent):
-        a, b = load_preset("paper", scenario, agent), load_preset("paper-conflict", scenario, agent)
+        a, b = load_preset("paper", scenario, agent), load_preset(str(path), scenario, agent)
         return {k: v for k, v in b.to_dict().items() if a.to_dict()[k] != v}
     assert diff("left_turn", "hybrid2") == {"observation": "conflict",
                                             "replay_capacity": 1_280_000}
