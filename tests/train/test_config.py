@@ -59,12 +59,17 @@ def test_preset_base_merges_under_it(tmp_path):
     assert c.replace(batch_size=base.batch_size, env_overrides=base.env_overrides) == base
 
 
-def test_preset_base_cycle_and_bad_base_are_refused(tmp_path):
+def test_preset_base_relative_path_cycle_and_bad_value(tmp_path):
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(f'{{"base": "{b}"}}')
     b.write_text(f'{{"base": "{a}"}}')
     with pytest.raises(ValueError, match="comes back to itself"):
         load_preset(str(a))
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "c.json").write_text('{"base": "../d.json", "batch_size": 32}')
+    (tmp_path / "d.json").write_text('{"base": "smoke", "batch_size": 16, "num_envs": 3}')
+    c = load_preset(str(tmp_path / "sub" / "c.json"))  # relative to the file, not the cwd
+    assert (c.batch_size, c.num_envs) == (32, 3)
     a.write_text('{"base": 3}')
     with pytest.raises(ValueError, match="base = 3"):
         load_preset(str(a))

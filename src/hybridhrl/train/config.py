@@ -292,7 +292,8 @@ def preset_path(name: str) -> Path:
 
 def _read_preset(name: str, seen: tuple = ()) -> dict:
     """The raw dict of preset `name` (a name or a JSON path), its `"base"` preset merged under
-    it (the keys starting with '_' are comments and dropped)."""
+    it (a relative JSON path there is relative to this preset's folder; the keys starting
+    with '_' are comments and dropped)."""
     path = Path(name) if name.endswith(".json") else preset_path(name)
     if path.resolve() in seen:
         raise ValueError(f"preset {name!r}: its 'base' chain comes back to itself")
@@ -302,6 +303,8 @@ def _read_preset(name: str, seen: tuple = ()) -> dict:
         return raw
     if not isinstance(base, str):
         raise ValueError(f"preset {name!r}: base = {base!r} must be a preset name or JSON path")
+    if base.endswith(".json") and not Path(base).is_absolute():
+        base = str(path.parent / base)
     return _merge(_read_preset(base, (*seen, path.resolve())), raw)
 
 
