@@ -1,4 +1,5 @@
-"""Atomic file writes shared by checkpoints, evaluation results and presets."""
+"""Atomic file writes shared by checkpoints, evaluation results and presets, and where the
+shipped presets live."""
 
 from __future__ import annotations
 
@@ -6,6 +7,10 @@ import json
 import os
 import tempfile
 from pathlib import Path
+
+# The shipped presets (training configs, the rule's tuned thresholds): package data, so a
+# non-editable install has them too.
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

@@ -20,7 +20,7 @@ import json
 import sys
 from pathlib import Path
 
-from hybridhrl._io import atomic_write_json
+from hybridhrl._io import CONFIG_DIR, atomic_write_json
 from hybridhrl.agents.rule import RulePolicy, RuleThresholds
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
@@ -29,7 +29,6 @@ from hybridhrl.evaluate.rollout import as_dynamic, case_keys, rollout
 from hybridhrl.evaluate.seeds import NUM_TEST_CASES, TUNE_SEED
 from hybridhrl.scenarios.base import canonical_name
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"  # package data
 PRESET_VERSION = 1
 
 

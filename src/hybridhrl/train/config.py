@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from hybridhrl._checks import check_choice, check_range
+from hybridhrl._io import CONFIG_DIR
 from hybridhrl.env.params import OBSERVATION_MODES
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 
@@ -24,8 +25,6 @@ ARCHITECTURE = {"hybrid2": "hybrid2", "hybrid3": "hybrid3", "ddqn": "ddqn",
                 "hybrid2-noheur": "hybrid2"}
 EXPLORATION_READINGS = ("paper_box", "paper_text")
 PRESETS = ("smoke", "quick", "paper", "paper-conflict")
-# The presets are package data (src/hybridhrl/configs), so a non-editable install has them.
-PRESET_DIR = Path(__file__).resolve().parents[1] / "configs"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -284,7 +283,7 @@ def from_dict(d: dict) -> TrainConfig:
 
 
 def preset_path(name: str) -> Path:
-    p = PRESET_DIR / f"{name}.json"
+    p = CONFIG_DIR / f"{name}.json"
     if name in PRESETS and p.is_file():
         return p
     raise ValueError(f"preset = {name!r} is not allowed; choose one of {list(PRESETS)}")
