@@ -182,3 +182,28 @@ def test_demo_margin_loss_trains_and_flags_rule_transitions(tiny):
     assert set(np.unique(demo)) <= {0.0, 1.0}
     # The first period explores (the rule drives): its transitions are demonstrations.
     assert demo.max() == 1.0
+
+
+def test_policy_ema_averages_the_online_networks_and_is_what_ships(tmp_path, tiny):
+    from hybridhrl.train.driver import load_policy_checkpoint
+
+    assert make_train(tiny).init(seed_keys(6, 2)).avg_nets is None  # off by default
+    # tau 1: the average is the online network after every update.
+    s1 = make_train(tiny.replace(policy_ema=1.0)).train(seed_keys(6, 2))[0]
+    assert same(s1.avg_nets, s1.nets)
+    # tau 0.1: it lags, away from both its start and the online networks.
+    c = tiny.replace(policy_ema=0.1)
+    trainer = make_train(c)
+    s0 = trainer.init(seed_keys(6, 2))
+    s = trainer.train(seed_keys(6, 2))[0]
+    w = [np.asarray(t.behavior.mlp.layers[0].weight) for t in (s0.avg_nets, s.avg_nets, s.nets)]
+    assert not np.allclose(w[1], w[0]) and not np.allclose(w[1], w[2])
+    # Training acts with the online networks: the online run is the one without the average.
+    assert same(s.nets, make_train(tiny).train(seed_keys(6, 2))[0].nets)
+    # The shipped policy (and the one read back from the state checkpoint) is the average.
+    out = run_training(c, tmp_path, seed=6, progress=False, final_eval=False)
+    for name in ("policy.ckpt", "state.ckpt"):
+        pol, _ = load_policy_checkpoint(tmp_path / name, seed=1)
+        want = jax.tree_util.tree_map(lambda x: x[1] if eqx.is_array(x) else x,
+                                      out["state"].avg_nets)
+        assert same(pol.nets, want)

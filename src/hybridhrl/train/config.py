@@ -127,6 +127,11 @@ class TrainConfig:
       target_period: updates between hard copies into the target networks (target_tau = 0).
       target_tau: > 0: soft (Polyak) target updates, target += tau * (online - target) after
         every update, instead of the hard copies.
+      policy_ema: > 0: keep an exponential moving average of the online networks,
+        avg += policy_ema * (online - avg) after every update, and evaluate, select
+        (select_best) and ship that average instead of the online networks; acting during
+        training stays with the online networks (weight averaging, Polyak & Juditsky 1992;
+        Nikishin et al. 2018 for deep RL). 0: off, the online networks are the policy.
       demo_margin_weight: > 0: add the DQfD large-margin loss (Hester et al. 2018) on the
         transitions whose decision came from the rule (the heuristic exploration), with this
         weight, to every layer: unvisited actions stop looking better than the rule's. 0 is
@@ -178,6 +183,7 @@ class TrainConfig:
     huber_delta: float = 1.0
     target_period: int = 250
     target_tau: float = 0.0
+    policy_ema: float = 0.0
     grad_clip: float = 0.0
     demo_margin_weight: float = 0.0
     demo_margin: float = 0.8
@@ -218,6 +224,7 @@ class TrainConfig:
         check_range(o, "gamma", self.gamma, 0.0, 1.0)
         check_range(o, "huber_delta", self.huber_delta, 0.0, low_open=True)
         check_range(o, "target_tau", self.target_tau, 0.0, 1.0)
+        check_range(o, "policy_ema", self.policy_ema, 0.0, 1.0)
         check_range(o, "lr_end_factor", self.lr_end_factor, 0.0, 1.0)
         check_range(o, "grad_clip", self.grad_clip, 0.0)
         check_range(o, "demo_margin_weight", self.demo_margin_weight, 0.0)

@@ -130,7 +130,7 @@ def load_policy_checkpoint(path, seed: int = 0):
         _, nets = ckpt.load(path, nets_like(trainer), kind="policy")
     else:
         _, state = ckpt.load(path, state_like(trainer), kind="train_state")
-        nets = state.nets
+        nets = state.policy_nets
     if not 0 <= seed < config.num_seeds:
         raise ValueError(f"seed = {seed} is out of range; the checkpoint holds seeds "
                          f"[0, {config.num_seeds - 1}]")
@@ -279,12 +279,12 @@ def _run_training(config, out_dir, seed, resume, progress, max_chunks, final_eva
         new_rows = chunk_rows(metrics, chunk, config, time.time() - wall0)
         last = chunk == config.num_chunks - 1
         if config.eval_every and ((chunk + 1) % config.eval_every == 0 or last):
-            ev = heldout_eval(trainer, state.nets, config.eval_cases, config.eval_seed)
+            ev = heldout_eval(trainer, state.policy_nets, config.eval_cases, config.eval_seed)
             for s, r in enumerate(new_rows):
                 for k, v in ev.items():
                     r[f"test_{k}"] = float(v[s])
             if config.select_best:
-                best = _update_best(best, state.nets, ev, chunk, out, config)
+                best = _update_best(best, state.policy_nets, ev, chunk, out, config)
         rows += new_rows
         if tb is not None:
             tb.write(new_rows)
@@ -309,7 +309,7 @@ def _run_training(config, out_dir, seed, resume, progress, max_chunks, final_eva
                "finished": last_chunk + 1 >= config.num_chunks,
                "steps_per_env": (last_chunk + 1) * config.chunk_steps,
                "env_steps_per_seed": (last_chunk + 1) * config.chunk_steps * config.num_envs}
-    final_nets = state.nets
+    final_nets = state.policy_nets
     if config.select_best and best is not None:
         final_nets = best["nets"]
         summary["selected_chunks"] = [int(c) for c in best["chunk"]]

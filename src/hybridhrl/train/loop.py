@@ -92,6 +92,12 @@ class TrainState(eqx.Module):
     key: jnp.ndarray
     step: jnp.ndarray  # int32 iterations done
     updates: jnp.ndarray  # int32 gradient updates done
+    avg_nets: eqx.Module | None = None  # moving average of `nets` (policy_ema > 0), else None
+
+    @property
+    def policy_nets(self) -> eqx.Module:
+        """The networks evaluated and shipped: the moving average when kept, else `nets`."""
+        return self.nets if self.avg_nets is None else self.avg_nets
 
 
 def agent_spec(config: TrainConfig, obs_size: int) -> AgentSpec:
@@ -201,7 +207,8 @@ class Trainer:
             option_replay=init_replay(self._example_option_transition(),
                                       self.option_capacity),
             slots=slots, explore=ex.init_explore(c.exploration.period_episodes), key=k_run,
-            step=jnp.int32(0), updates=jnp.int32(0))
+            step=jnp.int32(0), updates=jnp.int32(0),
+            avg_nets=nets if c.policy_ema > 0 else None)
 
     # ------------------------------------------------------------------ acting
     def _rule_decision(self, key, noise, option, rule_state, env_state):
@@ -399,8 +406,9 @@ class Trainer:
             target = _polyak(nets, state.target, c.target_tau)
         else:  # hard copy every target_period updates
             target = _select(nets, state.target, updates % c.target_period == 0)
+        avg = None if state.avg_nets is None else _polyak(nets, state.avg_nets, c.policy_ema)
         return dataclasses.replace(state, nets=nets, target=target, opt_state=opt_state,
-                                   updates=updates), aux
+                                   updates=updates, avg_nets=avg), aux
 
     def _aux_zero(self):
         a = self.spec.architecture
