@@ -374,3 +374,32 @@ def test_conflict_observation_appends_clipped_gaps_and_zero_padding(scenario):
     assert present.any() and (~present).any()
     assert np.all(np.abs(gaps) <= 2.0)
     assert np.all(gaps[~present] == 0.0) and np.any(gaps[present] != 0.0)
+
+
+@pytest.mark.parametrize("scenario", ["left_turn", "go_straight"])
+def test_conflict_time_observation_is_conflict_plus_arrival_times(scenario):
+    from hybridhrl.env.observation import ARRIVAL_MIN_SPEED, DIST_SCALE, TTC_MAX, V_SCALE
+
+    env = IntersectionEnv(scenario, observation="conflict_time")
+    conflict = IntersectionEnv(scenario, observation="conflict")
+    params = replace_params(env.default_params, density=5.0)
+    keys = jax.random.split(jax.random.PRNGKey(1), 64)
+    obs, _ = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    base, _ = jax.vmap(conflict.reset, in_axes=(0, None))(keys, params)
+    assert obs.shape == (64, 33) and env.observation_size == 33
+    np.testing.assert_array_equal(obs[:, :30], base)
+    tgt = np.asarray(obs[:, 6:24]).reshape(64, 3, 6)
+    present, speed = tgt[..., 0] > 0, tgt[..., 1] * V_SCALE
+    car_gap = np.asarray(obs[:, 24:30]).reshape(64, 3, 2)[..., 0] * DIST_SCALE
+    want = np.clip(car_gap / np.maximum(speed, ARRIVAL_MIN_SPEED) / TTC_MAX, -1, 1) * present
+    unclipped = np.abs(car_gap) < 2.0 * DIST_SCALE - 1e-3  # the gap feature itself not clipped
+    np.testing.assert_allclose(obs[:, 30:][unclipped], want[unclipped], rtol=1e-4, atol=1e-5)
+    assert np.all(np.abs(obs[:, 30:]) <= 1.0) and np.all(obs[:, 30:][~present] == 0.0)
+    assert np.any(obs[:, 30:][present] != 0.0)
+
+
+def test_arrival_time_closed_form():
+    from hybridhrl.env.observation import TTC_MAX, arrival_time
+
+    got = arrival_time(jnp.array([20.0, -5.0, 10.0, 500.0]), jnp.array([10.0, 5.0, 0.0, 1.0]))
+    np.testing.assert_allclose(got, [2.0 / TTC_MAX, -1.0 / TTC_MAX, 1.0, 1.0], rtol=1e-6)

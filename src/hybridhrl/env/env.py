@@ -25,6 +25,7 @@ from hybridhrl.env.params import EnvConfig, EnvParams, default_params
 from hybridhrl.env.reward import default_reward
 from hybridhrl.env.state import EnvState
 from hybridhrl.scenarios import get_scenario
+from hybridhrl.scenarios.base import uses_conflict_gaps
 from hybridhrl.sim.bicycle import step_bicycle
 from hybridhrl.sim.layout import Layout, make_layout
 from hybridhrl.sim.signal import arm_signals
@@ -152,7 +153,7 @@ class IntersectionEnv:
             "dx": c * dx + s * dy,
             "dy": -s * dx + c * dy,
         }
-        if self.config.observation == "conflict":
+        if uses_conflict_gaps(self.config.observation):
             tgt["car_gap"], tgt["ego_gap"] = self.scenario.conflict_gaps(layout, ego, veh, idx)
         lane_dev = self.scenario.lane_deviation(layout, ego, state.task)
         obs = build_observation(self.config.observation, ego, state.wait_time, params.stuck_limit,

@@ -13,15 +13,18 @@ and for the ego its steering angle / max_steer and the lane-centre deviation / l
 (32 features). The `conflict` vector appends, per target, where its path meets the ego's
 (`Scenario.conflict_gaps`): the car's and the ego's distance to that point / DIST_SCALE, clipped
 to +-CONFLICT_CLIP (30 features). In the left turn these say which oncoming lane a car is in,
-which the paper's distance and TTC leave open (the ego meets the far lane later). Missing
-targets are all zeros, flag included.
+which the paper's distance and TTC leave open (the ego meets the far lane later). The
+`conflict_time` vector appends to `conflict`, per target, the time the car needs to reach that
+point at its current speed, car_gap / max(speed, ARRIVAL_MIN_SPEED) / TTC_MAX, clipped to
++-1 (negative once past; 33 features): the gap a waiting ego has to judge, a ratio a ReLU MLP
+only approximates. Missing targets are all zeros, flag included.
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 
-from hybridhrl.scenarios.base import NUM_TARGETS
+from hybridhrl.scenarios.base import NUM_TARGETS, uses_conflict_gaps
 from hybridhrl.sim.layout import wrap_angle
 
 V_SCALE = 15.0  # [m/s]
@@ -37,15 +40,19 @@ EXTENDED_TARGET_FEATURES = 2
 EXTENDED_EGO_FEATURES = 2
 CONFLICT_TARGET_FEATURES = 2
 CONFLICT_CLIP = 2.0  # in units of DIST_SCALE
+ARRIVAL_MIN_SPEED = 0.5  # [m/s] floor of the speed that divides car_gap (stopped cars)
 
 
 def observation_size(mode: str) -> int:
-    """Length of the observation vector for `mode` ('paper', 'extended' or 'conflict')."""
+    """Length of the observation vector for `mode` ('paper', 'extended', 'conflict' or
+    'conflict_time')."""
     base = EGO_FEATURES + NUM_TARGETS * TARGET_FEATURES
     if mode == "extended":
         return base + NUM_TARGETS * EXTENDED_TARGET_FEATURES + EXTENDED_EGO_FEATURES
     if mode == "conflict":
         return base + NUM_TARGETS * CONFLICT_TARGET_FEATURES
+    if mode == "conflict_time":
+        return base + NUM_TARGETS * (CONFLICT_TARGET_FEATURES + 1)
     return base
 
 
@@ -66,6 +73,12 @@ def time_to_collision(ex, ey, evx, evy, ox, oy, ovx, ovy, radius):
     hits = (disc > 0.0) & (root >= 0.0) & (a > 1e-9)
     ttc = jnp.where(c <= 0.0, 0.0, jnp.where(hits, root, TTC_MAX))
     return jnp.minimum(ttc, TTC_MAX)
+
+
+def arrival_time(car_gap, speed):
+    """Time for cars to cover `car_gap` [m] at `speed` [m/s], / TTC_MAX, clipped to [-1, 1]."""
+    t = car_gap / jnp.maximum(speed, ARRIVAL_MIN_SPEED) / TTC_MAX
+    return jnp.clip(t, -1.0, 1.0)
 
 
 def build_observation(mode, ego, wait_time, stuck_limit, tgt, present, lane_dev, lane_width,
@@ -98,7 +111,9 @@ def build_observation(mode, ego, wait_time, stuck_limit, tgt, present, lane_dev,
     if mode == "extended":
         ext = jnp.stack([tgt["dx"], tgt["dy"]], axis=-1) / DIST_SCALE * p[:, None]
         parts += [ext.reshape(-1), jnp.stack([ego.steer / max_steer, lane_dev / lane_width])]
-    if mode == "conflict":
+    if uses_conflict_gaps(mode):
         gaps = jnp.stack([tgt["car_gap"], tgt["ego_gap"]], axis=-1) / DIST_SCALE
         parts.append((jnp.clip(gaps, -CONFLICT_CLIP, CONFLICT_CLIP) * p[:, None]).reshape(-1))
+    if mode == "conflict_time":
+        parts.append(arrival_time(tgt["car_gap"], tgt["speed"]) * p)
     return jnp.concatenate(parts).astype(jnp.float32)

@@ -13,7 +13,7 @@ from hybridhrl.sim.idm import IDMParams
 from hybridhrl.sim.signal import SignalParams
 from hybridhrl.sim.traffic import TrafficParams
 
-OBSERVATION_MODES = ("paper", "extended", "conflict")
+OBSERVATION_MODES = ("paper", "extended", "conflict", "conflict_time")
 MAX_VEHICLE_SLOTS = 64
 
 
@@ -24,8 +24,9 @@ class EnvConfig:
     Attributes:
       scenario: 'left_turn' or 'go_straight' (dashes accepted).
       max_vehicles: number of background-vehicle slots, 2..64.
-      observation: 'paper' (the paper's features), 'extended' (adds relative positions) or
-        'conflict' (adds each target's and the ego's distance to where their paths meet).
+      observation: 'paper' (the paper's features), 'extended' (adds relative positions),
+        'conflict' (adds each target's and the ego's distance to where their paths meet) or
+        'conflict_time' (adds to 'conflict' each target's time to reach that point).
     """
 
     scenario: str = "left_turn"

@@ -15,6 +15,13 @@ from hybridhrl.sim.layout import Layout
 from hybridhrl.sim.vehicles import Vehicles
 
 NUM_TARGETS = 3
+CONFLICT_MODES = ("conflict", "conflict_time")  # observations built on Scenario.conflict_gaps
+
+
+def uses_conflict_gaps(observation: str) -> bool:
+    """Whether observation mode `observation` needs the conflict-point distances (and, in the
+    left turn, the opposing left-turners among the targets)."""
+    return observation in CONFLICT_MODES
 NO_LANE = -1
 
 

@@ -26,6 +26,7 @@ from hybridhrl.scenarios.base import (
     nearest_by,
     register,
     spaced_chain,
+    uses_conflict_gaps,
 )
 from hybridhrl.sim.bicycle import EgoParams, EgoState, make_ego
 from hybridhrl.sim.layout import (
@@ -144,8 +145,8 @@ class LeftTurn:
     def targets(self, layout: Layout, ego: EgoState, veh: Vehicles, task: Task,
                 observation: str = "paper"):
         """(idx, present), shape (3,): nearest straight oncoming cars not past the conflict
-        (and left-turners for the `conflict` observation)."""
-        dist, crosses = conflict_distance(layout, veh, turners=observation == "conflict")
+        (and left-turners for the `conflict` observations)."""
+        dist, crosses = conflict_distance(layout, veh, turners=uses_conflict_gaps(observation))
         approaching = crosses & (dist > -(0.5 * veh.length + CLEARED_MARGIN))
         return nearest_by(dist, approaching, NUM_TARGETS)
 

@@ -159,8 +159,9 @@ class TrainConfig:
         evaluations, instead of the last one (needs eval_every > 0).
       env_overrides: flat EnvParams overrides, e.g. {"density": 30}.
       observation: 'paper' (the paper's 24 features), 'extended' (adds relative positions,
-        steering angle and lane-centre deviation) or 'conflict' (adds each target's and the
-        ego's distance to where their paths meet; hybridhrl.env.observation).
+        steering angle and lane-centre deviation), 'conflict' (adds each target's and the
+        ego's distance to where their paths meet) or 'conflict_time' (adds to 'conflict' each
+        target's time to reach that point; hybridhrl.env.observation).
       reward_scale: factor on every reward before learning (Q-values stay O(10)); the logged
         rewards are unscaled.
       network: `NetworkConfig`.
