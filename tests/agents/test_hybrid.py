@@ -12,6 +12,9 @@ from hybridhrl.agents.hybrid import (
     HybridNets2,
     HybridNets3,
     HybridPolicy,
+    ensemble_networks,
+    greedy_low,
+    greedy_option,
     hold_option,
     init_networks,
 )
@@ -188,3 +191,15 @@ def test_commit_rule_raises_the_learned_speed_only_while_committed(scene):
         decision_action(off3, d, inside, params, ctrl)[0])
     assert jnp.array_equal(decision_action(on3, d, before, params, ctrl),
                            decision_action(off3, d, before, params, ctrl))
+
+
+def test_ensemble_of_copies_decides_like_the_member():
+    spec = AgentSpec("hybrid2", "left_turn", 24, hidden=(16,))
+    one = init_networks(jax.random.PRNGKey(0), spec)
+    copies = jax.tree_util.tree_map(lambda x: jnp.stack([x] * 3) if eqx.is_array(x) else x, one)
+    ens = ensemble_networks(copies)
+    for obs in jax.random.normal(jax.random.PRNGKey(1), (8, 24)):
+        b = greedy_option(one, obs)
+        assert b == greedy_option(ens, obs)
+        d1, d2 = greedy_low(spec, one, obs, b), greedy_low(spec, ens, obs, b)
+        assert (d1.throttle, d1.steer) == (d2.throttle, d2.steer)

@@ -5,7 +5,14 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from hybridhrl.agents.networks import MLP, OptionQNetwork, QNetwork, bin_values, nearest_bin
+from hybridhrl.agents.networks import (
+    MLP,
+    MeanQ,
+    OptionQNetwork,
+    QNetwork,
+    bin_values,
+    nearest_bin,
+)
 
 
 def test_mlp_and_qnetwork_shapes():
@@ -25,6 +32,17 @@ def test_option_network_depends_on_option():
     assert not jnp.allclose(q0, q1)
     qb = jax.vmap(q)(jnp.stack([obs, obs]), jnp.array([0, 1]))
     assert jnp.allclose(qb[0], q0) and jnp.allclose(qb[1], q1)
+
+
+def test_mean_q_is_the_mean_of_the_members():
+    keys = jax.random.split(jax.random.PRNGKey(3), 3)
+    members = [OptionQNetwork(24, 2, 9, (16,), key=k) for k in keys]
+    stacked = jax.vmap(lambda k: OptionQNetwork(24, 2, 9, (16,), key=k))(keys)
+    obs = jax.random.normal(jax.random.PRNGKey(4), (24,))
+    want = sum(m(obs, jnp.int32(1)) for m in members) / 3
+    assert jnp.allclose(MeanQ(stacked)(obs, jnp.int32(1)), want, atol=1e-6)
+    # Batched like any Q-network.
+    assert jax.vmap(MeanQ(stacked))(jnp.stack([obs] * 5), jnp.zeros(5, jnp.int32)).shape == (5, 9)
 
 
 def test_bins():

@@ -43,20 +43,24 @@ def test_tiny_run_leaves_checkpoint_curves_and_eval(tmp_path, tiny, capsys):
     out = tmp_path / "run"
     sets = ["num_envs=2", "total_steps=12", "chunk_steps=4", "replay_capacity=64",
             "batch_size=8", "warmup_steps=2", "target_period=3", "num_seeds=2",
-            "network.hidden=[8]", "exploration.period_episodes=1"]
+            "network.hidden=[8]", "exploration.period_episodes=1", "ensemble_size=2"]
     args = ["--preset", "smoke", "--scenario", "go_straight", "--agent", "hybrid2",
             "--out", str(out), "--no-progress", "--seed", "0", "--tensorboard"]
     for s in sets:
         args += ["--set", s]
     assert train_cmd.main(args) == 0
     for name in ("state.ckpt", "policy.ckpt", "curves.csv", "eval.json", "eval_seed1.json",
-                 "summary.json"):
+                 "eval_ensemble0.json", "summary.json"):
         assert (out / name).is_file(), name
     doc = json.loads((out / "eval.json").read_text())
     assert doc["episodes"] == 500 and set(doc["metrics"]) >= {"success", "collision"}
     summary = json.loads((out / "summary.json").read_text())
     assert summary["final_eval"]["success"]["per_seed"].__len__() == 2
-    assert "trained hybrid2 on go_straight" in capsys.readouterr().out
+    assert summary["final_eval_ensemble"]["success"]["per_seed"].__len__() == 1
+    assert json.loads((out / "eval_ensemble0.json").read_text())["train_seeds"] == [0, 1]
+    printed = capsys.readouterr().out
+    assert "trained hybrid2 on go_straight" in printed
+    assert "ensembles of 2 seeds: success" in printed
     for s in (0, 1):  # one TensorBoard run per seed, written during training
         assert list((out / "tensorboard" / f"seed{s}").glob("events.out.tfevents.*")), s
     # The evaluation harness loads the checkpoint as a policy.
@@ -68,3 +72,10 @@ def test_tiny_run_leaves_checkpoint_curves_and_eval(tmp_path, tiny, capsys):
 
     with pytest.raises(ValueError, match="trained on 'go_straight'"):
         load_policy(str(out / "policy.ckpt"), "left_turn")
+    from hybridhrl.agents.networks import MeanQ
+
+    ens = load_policy(str(out / "policy.ckpt"), "go_straight", ensemble=True)
+    assert isinstance(ens.nets.behavior, MeanQ)
+    assert ens.nets.behavior.stacked.mlp.layers[0].weight.shape[0] == 2  # both seeds
+    with pytest.raises(ValueError, match="not a checkpoint"):
+        load_policy("rule", "go_straight", ensemble=True)

@@ -99,3 +99,9 @@ def test_presets_are_package_data(name):
 
     package = Path(hybridhrl.__file__).resolve().parent
     assert preset_path(name) == package / "configs" / f"{name}.json"
+
+
+def test_ensemble_size_must_divide_the_seeds():
+    with pytest.raises(ValueError, match="TrainConfig.ensemble_size = 2 must divide num_seeds"):
+        TrainConfig(num_seeds=3, ensemble_size=2)
+    assert TrainConfig(num_seeds=6, ensemble_size=3).ensemble_size == 3

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from hybridhrl.agents.base import NO_OPTION, make_output
-from hybridhrl.agents.networks import OptionQNetwork, QNetwork, bin_values
+from hybridhrl.agents.networks import MeanQ, OptionQNetwork, QNetwork, bin_values
 from hybridhrl.agents.options import (
     CONSERVATIVE,
     NUM_OPTIONS,
@@ -99,6 +99,14 @@ def init_networks(key, spec: AgentSpec):
         )
     return HybridNets3(behavior=behavior,
                        trajectory=OptionQNetwork(d, NUM_OPTIONS, spec.num_waypoints, h, key=kt))
+
+
+def ensemble_networks(stacked):
+    """The networks of K seeds (array leaves with a leading axis K) as one set whose every
+    Q-network returns the mean of the K members' Q-values: a greedy policy over it is the
+    seeds' ensemble (each layer decides on the averaged Q-values)."""
+    fields = dataclasses.fields(stacked)
+    return type(stacked)(**{f.name: MeanQ(getattr(stacked, f.name)) for f in fields})
 
 
 class Decision(eqx.Module):

@@ -5,6 +5,8 @@ Every network maps one observation (D,) to Q-values; batch with `jax.vmap`.
   QNetwork(s)             -> (A,)   behavior Q^b over options, flat DDQN over joint actions
   OptionQNetwork(s, b)    -> (A,)   throttle Q^t, steering Q^s, trajectory Q^p; the option b
                                     enters as a one-hot vector concatenated to s
+  MeanQ(stacked)(...)     -> (A,)   the mean Q-values of K networks of one kind stacked along
+                                    a leading axis (an ensemble of independently trained seeds)
 """
 
 from __future__ import annotations
@@ -57,6 +59,21 @@ class OptionQNetwork(eqx.Module):
     def __call__(self, obs, option):
         onehot = jax.nn.one_hot(option, self.num_options, dtype=obs.dtype)
         return self.mlp(jnp.concatenate([obs, onehot], axis=-1))
+
+
+class MeanQ(eqx.Module):
+    """Ensemble of K Q-networks of one kind: the mean of their Q-values, same call signature.
+
+    `stacked` is a QNetwork or OptionQNetwork whose array leaves carry a leading axis K (as
+    the training loop's vmapped seeds do); `MeanQ(stacked)(obs[, option])` -> (A,).
+    """
+
+    stacked: eqx.Module
+
+    def __call__(self, *args):
+        arrays, static = eqx.partition(self.stacked, eqx.is_array)
+        q = jax.vmap(lambda a: eqx.combine(a, static)(*args))(arrays)  # (K, A)
+        return q.mean(axis=0)
 
 
 def bin_values(num_bins: int):

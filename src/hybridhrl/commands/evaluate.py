@@ -25,6 +25,9 @@ def add_arguments(parser):
     parser.add_argument("--out", default=None, metavar="FILE",
                         help="write the results as JSON (.json); with --scenario both, one "
                         "document holding a list under 'results'")
+    parser.add_argument("--ensemble", action="store_true",
+                        help="a checkpoint: evaluate all its seeds as one policy acting on "
+                        "their mean Q-values (default: its seed 0)")
     parser.add_argument("--no-paper", action="store_true",
                         help="do not print the paper's rows beside ours")
 
@@ -50,20 +53,22 @@ def run(args) -> int:
         from hybridhrl.train.checkpoint import read_header  # a checkpoint knows its scenario
 
         scenarios = [read_header(args.policy)["scenario"]]
-    policies = {s: load_policy(args.policy, s) for s in scenarios}  # fails early on a bad name
+    # fails early on a bad name
+    policies = {s: load_policy(args.policy, s, ensemble=args.ensemble) for s in scenarios}
+    label = f"{args.policy} (ensemble)" if args.ensemble else args.policy
     docs = []
     for scenario in scenarios:
-        with tqdm(total=episodes, desc=f"{scenario} {args.policy} (compile + run)",
+        with tqdm(total=episodes, desc=f"{scenario} {label} (compile + run)",
                   unit="ep", leave=False, file=sys.stderr, disable=None) as bar:
-            doc = evaluate_policy(scenario, policies[scenario], policy_name=args.policy,
+            doc = evaluate_policy(scenario, policies[scenario], policy_name=label,
                                   episodes=episodes, seed=seed, chunk=min(CHUNK, episodes),
                                   progress=bar.update)
         docs.append(doc)
         m = doc["metrics"]
-        rows = [(args.policy, m)]
+        rows = [(label, m)]
         if not args.no_paper:
             rows = with_paper(scenario, rows)
-        title = (f"{scenario.replace('_', '-')}: {args.policy}, {episodes} test cases, "
+        title = (f"{scenario.replace('_', '-')}: {label}, {episodes} test cases, "
                  f"seed {seed}, density {doc['density']:g} veh/km/lane")
         print(format_table(rows, title))
         ttc = m["time_to_cross"]

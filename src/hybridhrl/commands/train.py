@@ -101,17 +101,23 @@ def run(args) -> int:
     except (CheckpointError, TensorBoardUnavailable) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    fe = summary.get("final_eval")
     print(f"trained {config.agent} on {config.scenario}: {config.num_seeds} seed(s), "
           f"{summary['env_steps_per_seed']} env steps per seed, {summary['wall_s']:.1f} s")
-    if fe:
-        keys = ("success", "collision", "off_road", "timeout", "behavior_reward",
-                "throttle_reward", "steering_reward", "steps")
-        print("  " + "  ".join(f"{k} {fe[k]['mean']:.3f}±{fe[k]['std']:.3f}" for k in keys
-                               if k in fe))
+    if summary.get("final_eval"):
+        print("  " + _metrics_line(summary["final_eval"]))
+    if summary.get("final_eval_ensemble"):
+        print(f"  ensembles of {config.ensemble_size} seeds: "
+              + _metrics_line(summary["final_eval_ensemble"]))
     if args.out:
         print(f"  results in {args.out}")
     return 0
+
+
+def _metrics_line(fe: dict) -> str:
+    """'success 0.923±0.011  collision ...' from an aggregate over seeds (or ensembles)."""
+    keys = ("success", "collision", "off_road", "timeout", "behavior_reward",
+            "throttle_reward", "steering_reward", "steps")
+    return "  ".join(f"{k} {fe[k]['mean']:.3f}±{fe[k]['std']:.3f}" for k in keys if k in fe)
 
 
 def main(argv=None) -> int:

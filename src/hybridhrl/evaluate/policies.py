@@ -35,11 +35,12 @@ def checkpoint_file(name_or_path: str) -> Path | None:
     return p if p.suffix == ".ckpt" else None
 
 
-def _checkpoint(p: Path, scenario: str):
-    """A trained agent from `hybridhrl train` output (`checkpoint_file`); training seed 0."""
+def _checkpoint(p: Path, scenario: str, ensemble: bool = False):
+    """A trained agent from `hybridhrl train` output (`checkpoint_file`): training seed 0, or
+    with `ensemble` all its seeds acting on their mean Q-values."""
     from hybridhrl.train.driver import load_policy_checkpoint
 
-    policy, header = load_policy_checkpoint(p)
+    policy, header = load_policy_checkpoint(p, ensemble=ensemble)
     if header["scenario"] != scenario:
         raise ValueError(f"checkpoint {str(p)!r} was trained on {header['scenario']!r}; "
                          f"evaluate it with --scenario {header['scenario'].replace('_', '-')}")
@@ -62,8 +63,9 @@ def policy_names() -> list[str]:
     return sorted(POLICY_FACTORIES)
 
 
-def load_policy(name_or_path: str, scenario: str):
-    """The Policy called `name_or_path` for `scenario` ('left_turn' / 'left-turn', ...).
+def load_policy(name_or_path: str, scenario: str, ensemble: bool = False):
+    """The Policy called `name_or_path` for `scenario` ('left_turn' / 'left-turn', ...); with
+    `ensemble` (checkpoints only) the ensemble of all the checkpoint's seeds.
 
     Raises ValueError naming the allowed choices for an unknown scenario or policy.
     """
@@ -72,8 +74,11 @@ def load_policy(name_or_path: str, scenario: str):
         raise ValueError(f"unknown scenario {scenario!r}; choose one of "
                          f"{sorted(s.replace('_', '-') for s in SCENARIO_NAMES)}")
     if name_or_path in POLICY_FACTORIES:
+        if ensemble:
+            raise ValueError(f"ensemble: policy {name_or_path!r} is not a checkpoint; an "
+                             "ensemble averages the seeds of a trained checkpoint")
         return POLICY_FACTORIES[name_or_path](name)
     path = checkpoint_file(name_or_path)
     if path is not None:
-        return _checkpoint(path, name)
+        return _checkpoint(path, name, ensemble)
     raise ValueError(f"unknown policy {name_or_path!r}; choose one of {policy_names()}")

@@ -150,6 +150,11 @@ class TrainConfig:
         `agents.hybrid.decision_action`): a committed turn does not crawl or stand in the
         oncoming lanes. Off by default: measured no better (left turn, quick, 3 seeds,
         before the option replay: 74.5 +- 8.1 % success vs 77.8 +- 0.8 % without).
+      ensemble_size: K > 1: the final evaluation also evaluates every group of K consecutive
+        seeds as one policy that acts on the mean of its members' Q-values
+        (`agents.hybrid.ensemble_networks`; eval_ensemble{g}.json, summary.json
+        `final_eval_ensemble`); num_seeds must be a multiple of K. Such a policy costs K
+        seeds' training. 1: off.
       eval_every: chunks between held-out evaluations (0: only at the end).
       eval_cases: held-out cases per periodic evaluation.
       eval_seed: PRNG seed of the held-out cases of the periodic evaluation.
@@ -191,6 +196,7 @@ class TrainConfig:
     option_hold: int = 1
     stopping_rule: bool = True
     commit_rule: bool = False
+    ensemble_size: int = 1
     eval_every: int = 0
     eval_cases: int = 100
     eval_seed: int = 12345
@@ -212,12 +218,15 @@ class TrainConfig:
                 "batch_size": (1, 10**6), "warmup_steps": (0, 10**9),
                 "updates_per_step": (0, 1000), "target_period": (1, 10**9),
                 "option_hold": (1, 1000), "eval_every": (0, 10**6), "eval_cases": (1, 10**6),
-                "checkpoint_every": (0, 10**6)}
+                "checkpoint_every": (0, 10**6), "ensemble_size": (1, 1024)}
         for name, (lo, hi) in ints.items():
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool):
                 raise ValueError(f"{o}.{name} = {v!r} must be an integer in [{lo}, {hi}]")
             check_range(o, name, v, lo, hi)
+        if self.num_seeds % self.ensemble_size:
+            raise ValueError(f"{o}.ensemble_size = {self.ensemble_size} must divide num_seeds "
+                             f"= {self.num_seeds} (the seeds are grouped into ensembles)")
         for name in ("stopping_rule", "commit_rule", "select_best"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{o}.{name} = {getattr(self, name)!r} must be true or false")

@@ -8,6 +8,7 @@ Files written to `out_dir`:
                  test_* columns on the rows where a held-out evaluation ran
   summary.json   config, wall-clock, steps and the final evaluation summary over seeds
   eval.json / eval_seed{i}.json  final evaluation on the test cases (harness format)
+  eval_ensemble{g}.json  with ensemble_size K > 1: seeds gK .. gK+K-1 as one ensemble policy
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hybridhrl.agents.hybrid import ensemble_networks
 from hybridhrl.train import checkpoint as ckpt
 from hybridhrl.train.config import TrainConfig, from_dict
 from hybridhrl.train.greedy_eval import OUTCOMES, rollout_cases
@@ -121,8 +123,9 @@ def nets_like(trainer: Trainer):
     return eqx.filter_eval_shape(jax.vmap(lambda k: init_networks(k, trainer.spec)), keys)
 
 
-def load_policy_checkpoint(path, seed: int = 0):
-    """The greedy `HybridPolicy` of seed `seed` stored in a checkpoint (policy or state)."""
+def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
+    """The greedy `HybridPolicy` of seed `seed` stored in a checkpoint (policy or state), or
+    with `ensemble` the policy acting on the mean Q-values of all its seeds."""
     header = ckpt.read_header(path)
     config = from_dict(header["config"])
     trainer = make_train(config)
@@ -131,6 +134,8 @@ def load_policy_checkpoint(path, seed: int = 0):
     else:
         _, state = ckpt.load(path, state_like(trainer), kind="train_state")
         nets = state.policy_nets
+    if ensemble:
+        return trainer.policy(ensemble_networks(nets)), header
     if not 0 <= seed < config.num_seeds:
         raise ValueError(f"seed = {seed} is out of range; the checkpoint holds seeds "
                          f"[0, {config.num_seeds - 1}]")
@@ -138,19 +143,33 @@ def load_policy_checkpoint(path, seed: int = 0):
     return trainer.policy(one), header
 
 
+def _seed_slice(nets, lo: int, hi: int):
+    """Seeds lo..hi-1 of stacked networks (hi = lo + 1 and squeezed: one seed's)."""
+    if hi == lo + 1:
+        return jax.tree_util.tree_map(lambda x: x[lo] if eqx.is_array(x) else x, nets)
+    return jax.tree_util.tree_map(lambda x: x[lo:hi] if eqx.is_array(x) else x, nets)
+
+
 def final_evaluation(trainer: Trainer, nets, out_dir: Path, num_cases: int = NUM_TEST_CASES):
-    """Evaluate every seed on the test cases; write eval JSON files; return per-seed dicts."""
-    results = []
+    """Evaluate every seed on the test cases, and with ensemble_size K > 1 every group of K
+    seeds as an ensemble; write the eval JSON files; return (per-seed, per-ensemble) dicts."""
+    results, ensembles = [], []
+    k = trainer.config.ensemble_size
     for s in range(trainer.config.num_seeds):
-        one = jax.tree_util.tree_map(lambda x, s=s: x[s] if eqx.is_array(x) else x, nets)
-        policy = trainer.policy(one)
-        res = _harness_evaluate(trainer, policy, num_cases)
+        res = _harness_evaluate(trainer, trainer.policy(_seed_slice(nets, s, s + 1)), num_cases)
         res["train_seed"] = s
         res.pop("records", None)
         ckpt.atomic_write_text(out_dir / f"eval_seed{s}.json", json.dumps(res, indent=2))
         results.append(res)
     ckpt.atomic_write_text(out_dir / "eval.json", json.dumps(results[0], indent=2))
-    return results
+    for g in range(trainer.config.num_seeds // k if k > 1 else 0):
+        members = ensemble_networks(_seed_slice(nets, g * k, (g + 1) * k))
+        res = _harness_evaluate(trainer, trainer.policy(members), num_cases)
+        res["train_seeds"] = list(range(g * k, (g + 1) * k))
+        res.pop("records", None)
+        ckpt.atomic_write_text(out_dir / f"eval_ensemble{g}.json", json.dumps(res, indent=2))
+        ensembles.append(res)
+    return results, ensembles
 
 
 def _harness_evaluate(trainer, policy, num_cases):
@@ -319,8 +338,10 @@ def _run_training(config, out_dir, seed, resume, progress, max_chunks, final_eva
         head["selected_chunks"] = summary.get("selected_chunks")
         ckpt.save(out / "policy.ckpt", final_nets, head)
         if final_eval:
-            res = final_evaluation(trainer, final_nets, out)
+            res, ens = final_evaluation(trainer, final_nets, out)
             summary["final_eval"] = aggregate_evals(res)
+            if ens:
+                summary["final_eval_ensemble"] = aggregate_evals(ens)
         ckpt.atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     summary["state"] = state
     return summary
