@@ -40,6 +40,7 @@ def _one_error_line(capsys) -> str:
     (["bench", "--batch", "0"], "--batch"),
     (["render", "--out", "episode.png"], ".gif or .mp4"),
     (["render", "--policy", "telepathy", "--steps", "1"], "unknown"),
+    (["evaluate", "--policy", "rule", "--ensemble"], "not a checkpoint"),
     (["nonsense"], "invalid choice"),
     ([], "choose a command"),
 ])
