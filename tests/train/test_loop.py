@@ -207,3 +207,44 @@ def test_policy_ema_averages_the_online_networks_and_is_what_ships(tmp_path, tin
         want = jax.tree_util.tree_map(lambda x: x[1] if eqx.is_array(x) else x,
                                       out["state"].avg_nets)
         assert same(pol.nets, want)
+
+
+def test_snapshot_ensemble_keeps_the_k_best_validation_checkpoints(tmp_path, tiny):
+    from hybridhrl.agents.networks import MeanQ
+    from hybridhrl.train import checkpoint as ckpt
+    from hybridhrl.train.driver import final_evaluation, load_policy_checkpoint, nets_like
+
+    c = tiny.replace(eval_every=1, eval_cases=4, select_best=True, snapshot_ensemble=2)
+    full = run_training(c, tmp_path / "a", progress=False, final_eval=False)
+    with open(tmp_path / "a" / "curves.csv") as f:
+        rows = list(csv.DictReader(f))
+    for s, kept in enumerate(full["selected_chunks"]):
+        scores = [float(r["test_success"]) + 1e-4 * float(r["test_ret"]) for r in rows
+                  if int(r["seed"]) == s]
+        assert sorted(kept) == sorted(np.argsort(scores, kind="stable")[::-1][:2].tolist()) \
+            or sorted(scores)[-2] == sorted(scores)[-3]  # a tie may keep either
+    # Interrupted and resumed, it keeps the same snapshots.
+    run_training(c, tmp_path / "b", progress=False, final_eval=False, max_chunks=2,
+                 log=lambda *a: None)
+    resumed = run_training(c, tmp_path / "b", progress=False, final_eval=False, resume=True,
+                           log=lambda *a: None)
+    assert resumed["selected_chunks"] == full["selected_chunks"]
+    pol, _ = load_policy_checkpoint(tmp_path / "a" / "policy.ckpt", seed=1)
+    assert isinstance(pol.nets.behavior, MeanQ)
+    assert pol.nets.behavior.stacked.mlp.layers[0].weight.shape[0] == 2
+    ens, _ = load_policy_checkpoint(tmp_path / "a" / "policy.ckpt", ensemble=True)
+    assert ens.nets.behavior.stacked.mlp.layers[0].weight.shape[0] == 4  # 2 seeds x 2
+    # The final evaluation runs each seed's snapshot ensemble, and a seed group's.
+    grouped = make_train(c.replace(ensemble_size=2))
+    _, shipped = ckpt.load(tmp_path / "a" / "policy.ckpt", nets_like(grouped), kind="policy")
+    res, groups = final_evaluation(grouped, shipped, tmp_path / "a", num_cases=4)
+    assert len(res) == 2 and len(groups) == 1 and groups[0]["train_seeds"] == [0, 1]
+
+
+def test_snapshot_ensemble_needs_select_best_and_enough_evaluations(tiny):
+    import pytest
+
+    with pytest.raises(ValueError, match="needs select_best"):
+        tiny.replace(eval_every=1, snapshot_ensemble=2)
+    with pytest.raises(ValueError, match="more than the run's 3 periodic evaluations"):
+        tiny.replace(eval_every=1, select_best=True, snapshot_ensemble=4)

@@ -155,6 +155,10 @@ class TrainConfig:
         (`agents.hybrid.ensemble_networks`; eval_ensemble{g}.json, summary.json
         `final_eval_ensemble`); num_seeds must be a multiple of K. Such a policy costs K
         seeds' training. 1: off.
+      snapshot_ensemble: K > 1 (with select_best): keep each seed's K best validation
+        checkpoints and ship their ensemble, the policy acting on the mean of their
+        Q-values (policy.ckpt leaves (S, K, ...)); needs at least K periodic evaluations.
+        Costs no training; evaluation runs K networks. 1: the single best.
       eval_every: chunks between held-out evaluations (0: only at the end).
       eval_cases: held-out cases per periodic evaluation.
       eval_seed: PRNG seed of the held-out cases of the periodic evaluation.
@@ -197,6 +201,7 @@ class TrainConfig:
     stopping_rule: bool = True
     commit_rule: bool = False
     ensemble_size: int = 1
+    snapshot_ensemble: int = 1
     eval_every: int = 0
     eval_cases: int = 100
     eval_seed: int = 12345
@@ -218,7 +223,8 @@ class TrainConfig:
                 "batch_size": (1, 10**6), "warmup_steps": (0, 10**9),
                 "updates_per_step": (0, 1000), "target_period": (1, 10**9),
                 "option_hold": (1, 1000), "eval_every": (0, 10**6), "eval_cases": (1, 10**6),
-                "checkpoint_every": (0, 10**6), "ensemble_size": (1, 1024)}
+                "checkpoint_every": (0, 10**6), "ensemble_size": (1, 1024),
+                "snapshot_ensemble": (1, 64)}
         for name, (lo, hi) in ints.items():
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool):
@@ -230,6 +236,13 @@ class TrainConfig:
         for name in ("stopping_rule", "commit_rule", "select_best"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{o}.{name} = {getattr(self, name)!r} must be true or false")
+        if self.snapshot_ensemble > 1 and not (self.select_best and self.eval_every > 0):
+            raise ValueError(f"{o}.snapshot_ensemble = {self.snapshot_ensemble} needs "
+                             "select_best = true and eval_every > 0 (it keeps the best "
+                             "validation checkpoints)")
+        if 1 < self.snapshot_ensemble > self.num_evaluations:
+            raise ValueError(f"{o}.snapshot_ensemble = {self.snapshot_ensemble} is more than "
+                             f"the run's {self.num_evaluations} periodic evaluations")
         check_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
         check_range(o, "gamma", self.gamma, 0.0, 1.0)
         check_range(o, "huber_delta", self.huber_delta, 0.0, low_open=True)
@@ -264,6 +277,14 @@ class TrainConfig:
     @property
     def num_chunks(self) -> int:
         return -(-self.total_steps // self.chunk_steps)
+
+    @property
+    def num_evaluations(self) -> int:
+        """Periodic held-out evaluations of the run (every eval_every chunks and the last)."""
+        if not self.eval_every:
+            return 0
+        n = self.num_chunks
+        return n // self.eval_every + (n % self.eval_every != 0)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)

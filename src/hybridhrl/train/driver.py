@@ -116,31 +116,18 @@ def state_like(trainer: Trainer):
     return eqx.filter_eval_shape(trainer.init, seed_keys(0, trainer.config.num_seeds))
 
 
-def nets_like(trainer: Trainer):
+def nets_like(trainer: Trainer, shipped: bool = True):
+    """Shape of the networks of every seed: (S, ...) leaves; with `shipped` and
+    snapshot_ensemble K > 1, what policy.ckpt and best.ckpt hold, (S, K, ...)."""
     from hybridhrl.agents.hybrid import init_networks
 
-    keys = seed_keys(0, trainer.config.num_seeds)
-    return eqx.filter_eval_shape(jax.vmap(lambda k: init_networks(k, trainer.spec)), keys)
-
-
-def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
-    """The greedy `HybridPolicy` of seed `seed` stored in a checkpoint (policy or state), or
-    with `ensemble` the policy acting on the mean Q-values of all its seeds."""
-    header = ckpt.read_header(path)
-    config = from_dict(header["config"])
-    trainer = make_train(config)
-    if header["kind"] == "policy":
-        _, nets = ckpt.load(path, nets_like(trainer), kind="policy")
-    else:
-        _, state = ckpt.load(path, state_like(trainer), kind="train_state")
-        nets = state.policy_nets
-    if ensemble:
-        return trainer.policy(ensemble_networks(nets)), header
-    if not 0 <= seed < config.num_seeds:
-        raise ValueError(f"seed = {seed} is out of range; the checkpoint holds seeds "
-                         f"[0, {config.num_seeds - 1}]")
-    one = jax.tree_util.tree_map(lambda x: x[seed] if eqx.is_array(x) else x, nets)
-    return trainer.policy(one), header
+    c = trainer.config
+    keys = seed_keys(0, c.num_seeds)
+    one = lambda k: init_networks(k, trainer.spec)  # noqa: E731
+    if shipped and c.snapshot_ensemble > 1:
+        keys = jax.vmap(lambda k: jax.random.split(k, c.snapshot_ensemble))(keys)
+        return eqx.filter_eval_shape(jax.vmap(jax.vmap(one)), keys)
+    return eqx.filter_eval_shape(jax.vmap(one), keys)
 
 
 def _seed_slice(nets, lo: int, hi: int):
@@ -150,21 +137,60 @@ def _seed_slice(nets, lo: int, hi: int):
     return jax.tree_util.tree_map(lambda x: x[lo:hi] if eqx.is_array(x) else x, nets)
 
 
+def deployed_policy(trainer: Trainer, nets, snapshots: int = 1):
+    """The greedy policy of one seed's shipped networks; with `snapshots` K > 1 their
+    (K, ...) leaves are kept snapshots and act as one ensemble."""
+    return trainer.policy(ensemble_networks(nets) if snapshots > 1 else nets)
+
+
+def _members(nets, k: int):
+    """Shipped networks of several seeds, (S, ...) or (S, K, ...) leaves, as one stack of
+    ensemble members: (S, ...) or (S * K, ...)."""
+    if k == 1:
+        return nets
+    return jax.tree_util.tree_map(
+        lambda x: x.reshape((-1,) + x.shape[2:]) if eqx.is_array(x) else x, nets)
+
+
+def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
+    """The greedy `HybridPolicy` of seed `seed` stored in a checkpoint (policy or state), or
+    with `ensemble` the policy acting on the mean Q-values of all its seeds (and of their
+    kept snapshots, snapshot_ensemble > 1; a training state holds no snapshots)."""
+    header = ckpt.read_header(path)
+    config = from_dict(header["config"])
+    trainer = make_train(config)
+    k = config.snapshot_ensemble
+    if header["kind"] == "policy":
+        _, nets = ckpt.load(path, nets_like(trainer), kind="policy")
+    else:
+        _, state = ckpt.load(path, state_like(trainer), kind="train_state")
+        nets, k = state.policy_nets, 1
+    if ensemble:
+        return trainer.policy(ensemble_networks(_members(nets, k))), header
+    if not 0 <= seed < config.num_seeds:
+        raise ValueError(f"seed = {seed} is out of range; the checkpoint holds seeds "
+                         f"[0, {config.num_seeds - 1}]")
+    return deployed_policy(trainer, _seed_slice(nets, seed, seed + 1), k), header
+
+
 def final_evaluation(trainer: Trainer, nets, out_dir: Path, num_cases: int = NUM_TEST_CASES):
-    """Evaluate every seed on the test cases, and with ensemble_size K > 1 every group of K
-    seeds as an ensemble; write the eval JSON files; return (per-seed, per-ensemble) dicts."""
+    """Evaluate every seed's shipped networks on the test cases, and with ensemble_size
+    K > 1 every group of K seeds as an ensemble; write the eval JSON files; return
+    (per-seed, per-ensemble) dicts."""
     results, ensembles = [], []
-    k = trainer.config.ensemble_size
-    for s in range(trainer.config.num_seeds):
-        res = _harness_evaluate(trainer, trainer.policy(_seed_slice(nets, s, s + 1)), num_cases)
+    c = trainer.config
+    k = c.ensemble_size
+    for s in range(c.num_seeds):
+        policy = deployed_policy(trainer, _seed_slice(nets, s, s + 1), c.snapshot_ensemble)
+        res = _harness_evaluate(trainer, policy, num_cases)
         res["train_seed"] = s
         res.pop("records", None)
         ckpt.atomic_write_text(out_dir / f"eval_seed{s}.json", json.dumps(res, indent=2))
         results.append(res)
     ckpt.atomic_write_text(out_dir / "eval.json", json.dumps(results[0], indent=2))
-    for g in range(trainer.config.num_seeds // k if k > 1 else 0):
-        members = ensemble_networks(_seed_slice(nets, g * k, (g + 1) * k))
-        res = _harness_evaluate(trainer, trainer.policy(members), num_cases)
+    for g in range(c.num_seeds // k if k > 1 else 0):
+        group = _members(_seed_slice(nets, g * k, (g + 1) * k), c.snapshot_ensemble)
+        res = _harness_evaluate(trainer, trainer.policy(ensemble_networks(group)), num_cases)
         res["train_seeds"] = list(range(g * k, (g + 1) * k))
         res.pop("records", None)
         ckpt.atomic_write_text(out_dir / f"eval_ensemble{g}.json", json.dumps(res, indent=2))
@@ -188,21 +214,32 @@ def validation_score(ev: dict):
 
 
 def _update_best(best, nets, ev, chunk, out, config):
-    """Keep, per seed, the networks with the best validation score so far (best.ckpt)."""
-    score = validation_score(ev)
+    """Keep, per seed, the networks with the best validation score so far (best.ckpt); with
+    snapshot_ensemble K > 1 the K best, each new evaluation replacing the worst kept one
+    when it scores higher (the first K evaluations fill the K slots)."""
+    k = config.snapshot_ensemble
+    score = validation_score(ev)  # (S,)
+    arrays, static = eqx.partition(nets, eqx.is_array)
     if best is None:
-        best = {"score": np.full_like(score, -np.inf), "chunk": np.full(score.shape, -1),
-                "nets": nets}
-    better = score > best["score"]
+        best = {"score": np.full(score.shape + (k,), -np.inf),
+                "chunk": np.full(score.shape + (k,), -1),
+                "arrays": jax.tree_util.tree_map(lambda a: jnp.stack([a] * k, axis=1), arrays)}
+    else:
+        best = {"score": np.asarray(best["score"], np.float64).reshape(score.shape + (k,)),
+                "chunk": np.asarray(best["chunk"]).reshape(score.shape + (k,)),
+                "arrays": _with_slot_axis(eqx.filter(best["nets"], eqx.is_array), k)}
+    worst = np.argmin(best["score"], axis=1)  # (S,)
+    better = score > best["score"][np.arange(score.size), worst]
     if not better.any():
-        return best
-    mask = jnp.asarray(better)
-    pick = lambda a, b: jnp.where(mask.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)  # noqa: E731
-    best = {"score": np.where(better, score, best["score"]),
-            "chunk": np.where(better, chunk, best["chunk"]),
-            "nets": eqx.combine(jax.tree_util.tree_map(
-                pick, eqx.filter(nets, eqx.is_array), eqx.filter(best["nets"], eqx.is_array)),
-                eqx.filter(nets, eqx.is_array, inverse=True))}
+        return _shipped_best(best, static, k)
+    slot = (np.arange(k)[None, :] == worst[:, None]) & better[:, None]  # (S, K)
+    mask = jnp.asarray(slot)
+    pick = lambda a, b: jnp.where(mask.reshape(mask.shape + (1,) * (b.ndim - 2)),  # noqa: E731
+                                  a[:, None], b)
+    best = {"score": np.where(slot, score[:, None], best["score"]),
+            "chunk": np.where(slot, chunk, best["chunk"]),
+            "arrays": jax.tree_util.tree_map(pick, arrays, best["arrays"])}
+    best = _shipped_best(best, static, k)
     if out is not None:
         head = policy_header(config, "policy", chunk, -1)
         head["best_score"] = best["score"].tolist()
@@ -211,11 +248,26 @@ def _update_best(best, nets, ev, chunk, out, config):
     return best
 
 
+def _with_slot_axis(arrays, k: int):
+    """Kept networks as (S, K, ...) leaves (K = 1 stores them as (S, ...))."""
+    return arrays if k > 1 else jax.tree_util.tree_map(lambda a: a[:, None], arrays)
+
+
+def _shipped_best(best, static, k: int):
+    """The kept networks in their shipped layout: (S, ...) leaves for K = 1, (S, K, ...)
+    for a snapshot ensemble; scores and chunks (S,) or (S, K) alike."""
+    arrays = best["arrays"] if k > 1 else jax.tree_util.tree_map(lambda a: a[:, 0],
+                                                                 best["arrays"])
+    sq = (lambda x: x) if k > 1 else (lambda x: x[:, 0])
+    return {"score": sq(best["score"]), "chunk": sq(best["chunk"]),
+            "nets": eqx.combine(arrays, static)}
+
+
 def _load_best(out, trainer):
     path = out / "best.ckpt"
     if not path.is_file():
         return None
-    head, nets = ckpt.load(path, nets_like(trainer), kind="policy")
+    head, nets = ckpt.load(path, nets_like(trainer, shipped=True), kind="policy")
     return {"score": np.asarray(head["best_score"]), "chunk": np.asarray(head["best_chunk"]),
             "nets": nets}
 
@@ -331,8 +383,8 @@ def _run_training(config, out_dir, seed, resume, progress, max_chunks, final_eva
     final_nets = state.policy_nets
     if config.select_best and best is not None:
         final_nets = best["nets"]
-        summary["selected_chunks"] = [int(c) for c in best["chunk"]]
-        summary["selected_validation_score"] = [float(v) for v in best["score"]]
+        summary["selected_chunks"] = np.asarray(best["chunk"]).tolist()
+        summary["selected_validation_score"] = np.asarray(best["score"], float).tolist()
     if summary["finished"] and out is not None:
         head = policy_header(config, "policy", last_chunk, int(np.asarray(state.step)[0]))
         head["selected_chunks"] = summary.get("selected_chunks")
