@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from hybridhrl.evaluate.results import main, markdown, run_row
+from hybridhrl.evaluate.results import main, markdown, run_row, run_rows
 
 
 def _summary(tmp_path, name="run"):
@@ -38,3 +38,17 @@ def test_cli_mixes_runs_and_rule_and_refuses_bad_input(tmp_path, capsys):
     assert "| rule | 1 |" in out and "47.6 |" in out
     assert main([str(tmp_path / "missing")]) == 2
     assert "missing/summary.json" in capsys.readouterr().err
+
+
+def test_a_run_with_seed_ensembles_adds_their_row(tmp_path):
+    folder = _summary(tmp_path)
+    doc = json.loads((folder / "summary.json").read_text())
+    doc["config"]["ensemble_size"] = 2
+    doc["final_eval_ensemble"] = {"success": {"mean": 0.7, "std": 0.0, "per_seed": [0.7]}}
+    (folder / "summary.json").write_text(json.dumps(doc))
+    seeds, ens = run_rows(folder)
+    assert seeds == run_row(folder)
+    assert ens["label"] == "hybrid2 (80k steps/env), ensembles of 2 seeds"
+    assert ens["seeds"] == 1 and ens["wall_per_seed"] == 300.0
+    line = [ln for ln in markdown([ens]).splitlines() if ln.startswith("| hybrid2")][0]
+    assert "| 70.0 |" in line  # one ensemble: no spread

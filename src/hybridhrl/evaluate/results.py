@@ -6,7 +6,9 @@ Each run folder is the `--out` of `hybridhrl train` (its `summary.json` holds th
 500-case evaluation of every seed); `--rule` adds evaluation JSONs of `hybridhrl evaluate`
 (one policy, no spread). Rows are grouped by scenario; every cell is `mean ± std` over the
 seeds (population std, as in `summary.json`), rates in percent; `wall/seed` is the training
-wall-clock divided by the number of seeds trained side by side.
+wall-clock divided by the number of seeds trained side by side. A run trained with
+`ensemble_size` K > 1 adds a row for its seed ensembles: the spread is over the ensembles
+(`seeds` counts them) and the wall-clock is K seeds' (what one ensemble policy costs).
 """
 
 from __future__ import annotations
@@ -24,6 +26,20 @@ def _load(path: Path) -> dict:
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise ValueError(f"{path}: not a readable JSON file ({err})") from None
+
+
+def run_rows(folder: str | Path) -> list[dict]:
+    """The rows of one training run: its seeds' (`run_row`), then its seed ensembles' when
+    it has them (ensemble_size K > 1)."""
+    row = run_row(folder)
+    summary = _load(Path(folder) / "summary.json")
+    ens = summary.get("final_eval_ensemble")
+    if not ens:
+        return [row]
+    k = int(summary["config"].get("ensemble_size", 1))
+    return [row, {**row, "label": f"{row['label']}, ensembles of {k} seeds",
+                  "seeds": row["seeds"] // k, "wall_per_seed": row["wall_per_seed"] * k,
+                  "metrics": {key: (float(v["mean"]), float(v["std"])) for key, v in ens.items()}}]
 
 
 def run_row(folder: str | Path) -> dict:
@@ -96,7 +112,8 @@ def main(argv=None) -> int:
     if not args.runs and not args.rule:
         ap.error("give at least one run folder or --rule JSON")
     try:
-        rows = [r for p in args.rule for r in eval_rows(p)] + [run_row(f) for f in args.runs]
+        rows = ([r for p in args.rule for r in eval_rows(p)]
+                + [r for f in args.runs for r in run_rows(f)])
     except (ValueError, KeyError, TypeError) as err:
         print(f"results: error: {err}", file=sys.stderr)
         return 2
