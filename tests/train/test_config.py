@@ -105,3 +105,10 @@ def test_ensemble_size_must_divide_the_seeds():
     with pytest.raises(ValueError, match="TrainConfig.ensemble_size = 2 must divide num_seeds"):
         TrainConfig(num_seeds=3, ensemble_size=2)
     assert TrainConfig(num_seeds=6, ensemble_size=3).ensemble_size == 3
+
+
+def test_paper_ensemble_is_paper_conflict_with_four_snapshots():
+    for scenario in ("left_turn", "go_straight"):
+        a, b = load_preset("paper-conflict", scenario), load_preset("paper-ensemble", scenario)
+        assert b.snapshot_ensemble == 4 and b.replace(snapshot_ensemble=1) == a
+        assert b.num_evaluations >= 4

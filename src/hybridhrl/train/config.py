@@ -24,7 +24,7 @@ AGENTS = ("hybrid2", "hybrid3", "ddqn", "hybrid2-noheur")
 ARCHITECTURE = {"hybrid2": "hybrid2", "hybrid3": "hybrid3", "ddqn": "ddqn",
                 "hybrid2-noheur": "hybrid2"}
 EXPLORATION_READINGS = ("paper_box", "paper_text")
-PRESETS = ("smoke", "quick", "paper", "paper-conflict")
+PRESETS = ("smoke", "quick", "paper", "paper-conflict", "paper-ensemble")
 
 
 @dataclasses.dataclass(frozen=True)
