@@ -116,15 +116,15 @@ def state_like(trainer: Trainer):
     return eqx.filter_eval_shape(trainer.init, seed_keys(0, trainer.config.num_seeds))
 
 
-def nets_like(trainer: Trainer, shipped: bool = True):
-    """Shape of the networks of every seed: (S, ...) leaves; with `shipped` and
-    snapshot_ensemble K > 1, what policy.ckpt and best.ckpt hold, (S, K, ...)."""
+def nets_like(trainer: Trainer):
+    """Shape of the shipped networks of every seed, what policy.ckpt and best.ckpt hold:
+    (S, ...) leaves, or (S, K, ...) with snapshot_ensemble K > 1."""
     from hybridhrl.agents.hybrid import init_networks
 
     c = trainer.config
     keys = seed_keys(0, c.num_seeds)
     one = lambda k: init_networks(k, trainer.spec)  # noqa: E731
-    if shipped and c.snapshot_ensemble > 1:
+    if c.snapshot_ensemble > 1:
         keys = jax.vmap(lambda k: jax.random.split(k, c.snapshot_ensemble))(keys)
         return eqx.filter_eval_shape(jax.vmap(jax.vmap(one)), keys)
     return eqx.filter_eval_shape(jax.vmap(one), keys)
@@ -267,7 +267,7 @@ def _load_best(out, trainer):
     path = out / "best.ckpt"
     if not path.is_file():
         return None
-    head, nets = ckpt.load(path, nets_like(trainer, shipped=True), kind="policy")
+    head, nets = ckpt.load(path, nets_like(trainer), kind="policy")
     return {"score": np.asarray(head["best_score"]), "chunk": np.asarray(head["best_chunk"]),
             "nets": nets}
 
