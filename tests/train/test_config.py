@@ -107,8 +107,9 @@ def test_ensemble_size_must_divide_the_seeds():
     assert TrainConfig(num_seeds=6, ensemble_size=3).ensemble_size == 3
 
 
-def test_paper_ensemble_is_paper_conflict_with_four_snapshots():
+def test_paper_ensemble_is_paper_conflict_timed_with_four_snapshots():
     for scenario in ("left_turn", "go_straight"):
         a, b = load_preset("paper-conflict", scenario), load_preset("paper-ensemble", scenario)
-        assert b.snapshot_ensemble == 4 and b.replace(snapshot_ensemble=1) == a
+        assert (b.snapshot_ensemble, b.observation) == (4, "conflict_time")
+        assert b.replace(snapshot_ensemble=1, observation="conflict") == a
         assert b.num_evaluations >= 4
