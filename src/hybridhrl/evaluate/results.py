@@ -31,25 +31,37 @@ def _load(path: Path) -> dict:
 def run_rows(folder: str | Path) -> list[dict]:
     """The rows of one training run: its seeds' (`run_row`), then its seed ensembles' when
     it has them (ensemble_size K > 1)."""
-    row = run_row(folder)
-    summary = _load(Path(folder) / "summary.json")
+    summary = _run_summary(folder)
+    row = _seed_row(summary)
     ens = summary.get("final_eval_ensemble")
     if not ens:
         return [row]
     k = int(summary["config"].get("ensemble_size", 1))
     return [row, {**row, "label": f"{row['label']}, ensembles of {k} seeds",
                   "seeds": row["seeds"] // k, "wall_per_seed": row["wall_per_seed"] * k,
-                  "metrics": {key: (float(v["mean"]), float(v["std"])) for key, v in ens.items()}}]
+                  "metrics": _mean_std(ens)}]
 
 
 def run_row(folder: str | Path) -> dict:
     """One training run: {scenario, label, seeds, wall_per_seed, metrics: {key: (mean, std)}}."""
-    folder = Path(folder)
-    summary = _load(folder / "summary.json")
-    final = summary.get("final_eval")
-    if not final:
-        raise ValueError(f"{folder}/summary.json has no final_eval (run trained with --no-eval "
-                         "or not finished)")
+    return _seed_row(_run_summary(folder))
+
+
+def _run_summary(folder: str | Path) -> dict:
+    """A run's summary.json, refused without a final evaluation."""
+    summary = _load(Path(folder) / "summary.json")
+    if not summary.get("final_eval"):
+        raise ValueError(f"{Path(folder)}/summary.json has no final_eval (run trained with "
+                         "--no-eval or not finished)")
+    return summary
+
+
+def _mean_std(aggregate: dict) -> dict:
+    """{metric: (mean, std)} from an aggregate over seeds or ensembles (summary.json)."""
+    return {k: (float(v["mean"]), float(v["std"])) for k, v in aggregate.items()}
+
+
+def _seed_row(summary: dict) -> dict:
     cfg = summary["config"]
     seeds = int(cfg["num_seeds"])
     steps = int(summary.get("steps_per_env", cfg["total_steps"]))
@@ -58,7 +70,7 @@ def run_row(folder: str | Path) -> dict:
         "label": f"{cfg['agent']} ({steps // 1000}k steps/env)",
         "seeds": seeds,
         "wall_per_seed": float(summary["wall_s"]) / seeds,
-        "metrics": {k: (float(v["mean"]), float(v["std"])) for k, v in final.items()},
+        "metrics": _mean_std(summary["final_eval"]),
     }
 
 

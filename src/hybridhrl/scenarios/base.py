@@ -15,6 +15,7 @@ from hybridhrl.sim.layout import Layout
 from hybridhrl.sim.vehicles import Vehicles
 
 NUM_TARGETS = 3
+NO_LANE = -1
 CONFLICT_MODES = ("conflict", "conflict_time")  # observations built on Scenario.conflict_gaps
 
 
@@ -22,7 +23,6 @@ def uses_conflict_gaps(observation: str) -> bool:
     """Whether observation mode `observation` needs the conflict-point distances (and, in the
     left turn, the opposing left-turners among the targets)."""
     return observation in CONFLICT_MODES
-NO_LANE = -1
 
 
 class SceneParams(eqx.Module):

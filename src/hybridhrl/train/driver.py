@@ -177,24 +177,25 @@ def final_evaluation(trainer: Trainer, nets, out_dir: Path, num_cases: int = NUM
     """Evaluate every seed's shipped networks on the test cases, and with ensemble_size
     K > 1 every group of K seeds as an ensemble; write the eval JSON files; return
     (per-seed, per-ensemble) dicts."""
-    results, ensembles = [], []
     c = trainer.config
     k = c.ensemble_size
-    for s in range(c.num_seeds):
-        policy = deployed_policy(trainer, _seed_slice(nets, s, s + 1), c.snapshot_ensemble)
-        res = _harness_evaluate(trainer, policy, num_cases)
-        res["train_seed"] = s
+
+    def evaluate(policy, name: str, **tags) -> dict:
+        res = {**_harness_evaluate(trainer, policy, num_cases), **tags}
         res.pop("records", None)
-        ckpt.atomic_write_text(out_dir / f"eval_seed{s}.json", json.dumps(res, indent=2))
-        results.append(res)
+        ckpt.atomic_write_text(out_dir / name, json.dumps(res, indent=2))
+        return res
+
+    results = [evaluate(deployed_policy(trainer, _seed_slice(nets, s, s + 1),
+                                        c.snapshot_ensemble), f"eval_seed{s}.json",
+                        train_seed=s) for s in range(c.num_seeds)]
     ckpt.atomic_write_text(out_dir / "eval.json", json.dumps(results[0], indent=2))
+    ensembles = []
     for g in range(c.num_seeds // k if k > 1 else 0):
         group = _members(_seed_slice(nets, g * k, (g + 1) * k), c.snapshot_ensemble)
-        res = _harness_evaluate(trainer, trainer.policy(ensemble_networks(group)), num_cases)
-        res["train_seeds"] = list(range(g * k, (g + 1) * k))
-        res.pop("records", None)
-        ckpt.atomic_write_text(out_dir / f"eval_ensemble{g}.json", json.dumps(res, indent=2))
-        ensembles.append(res)
+        ensembles.append(evaluate(trainer.policy(ensemble_networks(group)),
+                                  f"eval_ensemble{g}.json",
+                                  train_seeds=list(range(g * k, (g + 1) * k))))
     return results, ensembles
 
 
@@ -214,62 +215,59 @@ def validation_score(ev: dict):
 
 
 def _update_best(best, nets, ev, chunk, out, config):
-    """Keep, per seed, the networks with the best validation score so far (best.ckpt); with
-    snapshot_ensemble K > 1 the K best, each new evaluation replacing the worst kept one
-    when it scores higher (the first K evaluations fill the K slots)."""
+    """Keep, per seed, the K = snapshot_ensemble networks with the best validation scores so
+    far (best.ckpt): a new evaluation replaces the worst kept one when it scores higher, so
+    the first K evaluations fill the K slots. `best` holds (S, K) scores and chunks and
+    (S, K, ...) arrays whatever K; `shipped_best` gives the layout saved and shipped."""
     k = config.snapshot_ensemble
     score = validation_score(ev)  # (S,)
-    arrays, static = eqx.partition(nets, eqx.is_array)
+    arrays = eqx.filter(nets, eqx.is_array)
     if best is None:
         best = {"score": np.full(score.shape + (k,), -np.inf),
                 "chunk": np.full(score.shape + (k,), -1),
-                "arrays": jax.tree_util.tree_map(lambda a: jnp.stack([a] * k, axis=1), arrays)}
-    else:
-        best = {"score": np.asarray(best["score"], np.float64).reshape(score.shape + (k,)),
-                "chunk": np.asarray(best["chunk"]).reshape(score.shape + (k,)),
-                "arrays": _with_slot_axis(eqx.filter(best["nets"], eqx.is_array), k)}
+                "arrays": jax.tree_util.tree_map(lambda a: jnp.stack([a] * k, axis=1), arrays),
+                "static": eqx.filter(nets, eqx.is_array, inverse=True)}
     worst = np.argmin(best["score"], axis=1)  # (S,)
     better = score > best["score"][np.arange(score.size), worst]
     if not better.any():
-        return _shipped_best(best, static, k)
+        return best
     slot = (np.arange(k)[None, :] == worst[:, None]) & better[:, None]  # (S, K)
     mask = jnp.asarray(slot)
     pick = lambda a, b: jnp.where(mask.reshape(mask.shape + (1,) * (b.ndim - 2)),  # noqa: E731
                                   a[:, None], b)
     best = {"score": np.where(slot, score[:, None], best["score"]),
             "chunk": np.where(slot, chunk, best["chunk"]),
-            "arrays": jax.tree_util.tree_map(pick, arrays, best["arrays"])}
-    best = _shipped_best(best, static, k)
+            "arrays": jax.tree_util.tree_map(pick, arrays, best["arrays"]),
+            "static": best["static"]}
     if out is not None:
+        shipped = shipped_best(best, k)
         head = policy_header(config, "policy", chunk, -1)
-        head["best_score"] = best["score"].tolist()
-        head["best_chunk"] = best["chunk"].tolist()
-        ckpt.save(out / "best.ckpt", best["nets"], head)
+        head["best_score"] = shipped["score"].tolist()
+        head["best_chunk"] = shipped["chunk"].tolist()
+        ckpt.save(out / "best.ckpt", shipped["nets"], head)
     return best
 
 
-def _with_slot_axis(arrays, k: int):
-    """Kept networks as (S, K, ...) leaves (K = 1 stores them as (S, ...))."""
-    return arrays if k > 1 else jax.tree_util.tree_map(lambda a: a[:, None], arrays)
-
-
-def _shipped_best(best, static, k: int):
-    """The kept networks in their shipped layout: (S, ...) leaves for K = 1, (S, K, ...)
-    for a snapshot ensemble; scores and chunks (S,) or (S, K) alike."""
-    arrays = best["arrays"] if k > 1 else jax.tree_util.tree_map(lambda a: a[:, 0],
-                                                                 best["arrays"])
-    sq = (lambda x: x) if k > 1 else (lambda x: x[:, 0])
-    return {"score": sq(best["score"]), "chunk": sq(best["chunk"]),
-            "nets": eqx.combine(arrays, static)}
+def shipped_best(best, k: int) -> dict:
+    """The kept networks in the layout best.ckpt and policy.ckpt hold: (S, ...) leaves and
+    (S,) scores and chunks for K = 1, (S, K, ...) and (S, K) for a snapshot ensemble."""
+    squeeze = (lambda x: x) if k > 1 else (lambda x: x[:, 0])
+    return {"score": squeeze(best["score"]), "chunk": squeeze(best["chunk"]),
+            "nets": eqx.combine(jax.tree_util.tree_map(squeeze, best["arrays"]),
+                                best["static"])}
 
 
 def _load_best(out, trainer):
+    """best.ckpt of an interrupted run, in `_update_best`'s (S, K) layout (None if absent)."""
     path = out / "best.ckpt"
     if not path.is_file():
         return None
     head, nets = ckpt.load(path, nets_like(trainer), kind="policy")
-    return {"score": np.asarray(head["best_score"]), "chunk": np.asarray(head["best_chunk"]),
-            "nets": nets}
+    slots = (lambda x: x) if trainer.config.snapshot_ensemble > 1 else (lambda x: x[:, None])
+    return {"score": slots(np.asarray(head["best_score"], np.float64)),
+            "chunk": slots(np.asarray(head["best_chunk"])),
+            "arrays": jax.tree_util.tree_map(slots, eqx.filter(nets, eqx.is_array)),
+            "static": eqx.filter(nets, eqx.is_array, inverse=True)}
 
 
 def resumable_under(saved: dict | None, config: TrainConfig) -> bool:
@@ -382,9 +380,10 @@ def _run_training(config, out_dir, seed, resume, progress, max_chunks, final_eva
                "env_steps_per_seed": (last_chunk + 1) * config.chunk_steps * config.num_envs}
     final_nets = state.policy_nets
     if config.select_best and best is not None:
-        final_nets = best["nets"]
-        summary["selected_chunks"] = np.asarray(best["chunk"]).tolist()
-        summary["selected_validation_score"] = np.asarray(best["score"], float).tolist()
+        shipped = shipped_best(best, config.snapshot_ensemble)
+        final_nets = shipped["nets"]
+        summary["selected_chunks"] = np.asarray(shipped["chunk"]).tolist()
+        summary["selected_validation_score"] = np.asarray(shipped["score"], float).tolist()
     if summary["finished"] and out is not None:
         head = policy_header(config, "policy", last_chunk, int(np.asarray(state.step)[0]))
         head["selected_chunks"] = summary.get("selected_chunks")
