@@ -16,6 +16,8 @@ from hybridhrl import cli
     ["evaluate", "--scenario", "go-straight", "--episodes", "-3"],
     ["evaluate", "--scenario", "left-turn", "--episodes", "many"],
     ["evaluate", "--scenario", "left-turn", "--out", "result.txt"],
+    ["evaluate", "--scenario", "left-turn", "--train-seed", "1"],  # the rule has no seeds
+    ["evaluate", "--scenario", "left-turn", "--train-seed", "-1"],
 ])
 def test_bad_input_exits_2_with_one_line(argv, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

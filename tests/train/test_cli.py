@@ -79,3 +79,19 @@ def test_tiny_run_leaves_checkpoint_curves_and_eval(tmp_path, tiny, capsys):
     assert ens.nets.behavior.stacked.mlp.layers[0].weight.shape[0] == 2  # both seeds
     with pytest.raises(ValueError, match="not a checkpoint"):
         load_policy("rule", "go_straight", ensemble=True)
+    seed1 = load_policy(str(out / "policy.ckpt"), "go_straight", train_seed=1)
+    w0, w1 = (p.nets.behavior.mlp.layers[0].weight for p in (pol, seed1))
+    assert w0.shape == w1.shape and not bool((w0 == w1).all())  # another seed's networks
+    for kw, match in (({"train_seed": 2}, "train_seed = 2 is out of range"),
+                      ({"train_seed": 1, "ensemble": True}, "one or the other")):
+        with pytest.raises(ValueError, match=match):
+            load_policy(str(out / "policy.ckpt"), "go_straight", **kw)
+    with pytest.raises(ValueError, match="train_seed: policy 'rule' is not a checkpoint"):
+        load_policy("rule", "go_straight", train_seed=0)
+    from hybridhrl import cli
+
+    result = tmp_path / "seed1.json"
+    assert cli.main(["evaluate", "--policy", str(out / "policy.ckpt"), "--train-seed", "1",
+                     "--episodes", "2", "--out", str(result), "--no-paper"]) == 0
+    doc = json.loads(result.read_text())
+    assert doc["train_seed"] == 1 and doc["policy"].endswith("(seed 1)")

@@ -1,6 +1,7 @@
 """`hybridhrl evaluate`: a policy on a scenario's fixed test cases, in the paper's table layout.
 
     hybridhrl evaluate --scenario left-turn --policy rule [--episodes N] [--seed S] [--out FILE]
+    hybridhrl evaluate --policy RUN_DIR/policy.ckpt [--train-seed I | --ensemble]
 
 The test cases come from the fixed evaluation seed (`hybridhrl.evaluate.seeds.EVAL_SEED`,
 disjoint from tuning and training seeds); `--out` writes the result JSON whose top-level keys
@@ -28,6 +29,9 @@ def add_arguments(parser):
     parser.add_argument("--ensemble", action="store_true",
                         help="a checkpoint: evaluate all its seeds as one policy acting on "
                         "their mean Q-values (default: its seed 0)")
+    parser.add_argument("--train-seed", type=int_at_least(0), default=None, metavar="I",
+                        help="a checkpoint: evaluate its training seed I (default: 0; "
+                        "`hybridhrl train --seeds N` stores seeds 0 to N-1)")
     parser.add_argument("--no-paper", action="store_true",
                         help="do not print the paper's rows beside ours")
 
@@ -54,8 +58,13 @@ def run(args) -> int:
 
         scenarios = [read_header(args.policy)["scenario"]]
     # fails early on a bad name
-    policies = {s: load_policy(args.policy, s, ensemble=args.ensemble) for s in scenarios}
-    label = f"{args.policy} (ensemble)" if args.ensemble else args.policy
+    policies = {s: load_policy(args.policy, s, ensemble=args.ensemble,
+                               train_seed=args.train_seed) for s in scenarios}
+    label = args.policy
+    if args.ensemble:
+        label = f"{args.policy} (ensemble)"
+    elif args.train_seed is not None:
+        label = f"{args.policy} (seed {args.train_seed})"
     docs = []
     for scenario in scenarios:
         with tqdm(total=episodes, desc=f"{scenario} {label} (compile + run)",
@@ -63,6 +72,8 @@ def run(args) -> int:
             doc = evaluate_policy(scenario, policies[scenario], policy_name=label,
                                   episodes=episodes, seed=seed, chunk=min(CHUNK, episodes),
                                   progress=bar.update)
+        if args.train_seed is not None:
+            doc["train_seed"] = args.train_seed  # as in `hybridhrl train`'s eval_seed{i}.json
         docs.append(doc)
         m = doc["metrics"]
         rows = [(label, m)]

@@ -35,12 +35,12 @@ def checkpoint_file(name_or_path: str) -> Path | None:
     return p if p.suffix == ".ckpt" else None
 
 
-def _checkpoint(p: Path, scenario: str, ensemble: bool = False):
-    """A trained agent from `hybridhrl train` output (`checkpoint_file`): training seed 0, or
-    with `ensemble` all its seeds acting on their mean Q-values."""
+def _checkpoint(p: Path, scenario: str, ensemble: bool = False, train_seed: int = 0):
+    """A trained agent from `hybridhrl train` output (`checkpoint_file`): its training seed
+    `train_seed`, or with `ensemble` all its seeds acting on their mean Q-values."""
     from hybridhrl.train.driver import load_policy_checkpoint
 
-    policy, header = load_policy_checkpoint(p, ensemble=ensemble)
+    policy, header = load_policy_checkpoint(p, seed=train_seed, ensemble=ensemble)
     if header["scenario"] != scenario:
         raise ValueError(f"checkpoint {str(p)!r} was trained on {header['scenario']!r}; "
                          f"evaluate it with --scenario {header['scenario'].replace('_', '-')}")
@@ -63,22 +63,31 @@ def policy_names() -> list[str]:
     return sorted(POLICY_FACTORIES)
 
 
-def load_policy(name_or_path: str, scenario: str, ensemble: bool = False):
-    """The Policy called `name_or_path` for `scenario` ('left_turn' / 'left-turn', ...); with
-    `ensemble` (checkpoints only) the ensemble of all the checkpoint's seeds.
+def load_policy(name_or_path: str, scenario: str, ensemble: bool = False,
+                train_seed: int | None = None):
+    """The Policy called `name_or_path` for `scenario` ('left_turn' / 'left-turn', ...). For a
+    checkpoint: its training seed `train_seed` (default 0), or with `ensemble` the ensemble
+    of all its seeds.
 
-    Raises ValueError naming the allowed choices for an unknown scenario or policy.
+    Raises ValueError naming the allowed choices for an unknown scenario or policy, and for a
+    train_seed given to a named policy, given with `ensemble`, or out of the checkpoint's range.
     """
     name = canonical_name(str(scenario))
     if name not in SCENARIO_NAMES:
         raise ValueError(f"unknown scenario {scenario!r}; choose one of "
                          f"{sorted(s.replace('_', '-') for s in SCENARIO_NAMES)}")
+    if ensemble and train_seed is not None:
+        raise ValueError(f"train_seed = {train_seed}: an ensemble holds all the seeds of a "
+                         "checkpoint; give one or the other")
     if name_or_path in POLICY_FACTORIES:
         if ensemble:
             raise ValueError(f"ensemble: policy {name_or_path!r} is not a checkpoint; an "
                              "ensemble averages the seeds of a trained checkpoint")
+        if train_seed is not None:
+            raise ValueError(f"train_seed: policy {name_or_path!r} is not a checkpoint; only "
+                             "a trained checkpoint has training seeds")
         return POLICY_FACTORIES[name_or_path](name)
     path = checkpoint_file(name_or_path)
     if path is not None:
-        return _checkpoint(path, name, ensemble)
+        return _checkpoint(path, name, ensemble, 0 if train_seed is None else train_seed)
     raise ValueError(f"unknown policy {name_or_path!r}; choose one of {policy_names()}")

@@ -168,8 +168,8 @@ def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
     if ensemble:
         return trainer.policy(ensemble_networks(_members(nets, k))), header
     if not 0 <= seed < config.num_seeds:
-        raise ValueError(f"seed = {seed} is out of range; the checkpoint holds seeds "
-                         f"[0, {config.num_seeds - 1}]")
+        raise ValueError(f"train_seed = {seed} is out of range; the checkpoint holds seeds "
+                         f"0 to {config.num_seeds - 1}")
     return deployed_policy(trainer, _seed_slice(nets, seed, seed + 1), k), header
 
 
