@@ -110,6 +110,7 @@ def test_ensemble_size_must_divide_the_seeds():
 def test_paper_ensemble_is_paper_conflict_timed_with_four_snapshots():
     for scenario in ("left_turn", "go_straight"):
         a, b = load_preset("paper-conflict", scenario), load_preset("paper-ensemble", scenario)
-        assert (b.snapshot_ensemble, b.observation) == (4, "conflict_time")
-        assert b.replace(snapshot_ensemble=1, observation="conflict") == a
-        assert b.num_evaluations >= 4
+        assert (b.snapshot_ensemble, b.observation, b.eval_every) == (4, "conflict_time", 2)
+        assert b.replace(snapshot_ensemble=1, observation="conflict",
+                         eval_every=a.eval_every) == a
+        assert b.num_evaluations == b.total_steps // (b.chunk_steps * 2) >= 4
