@@ -113,6 +113,14 @@ def test_policy_checkpoint_loads_as_policy(tmp_path, tiny, trained):
     assert jnp.array_equal(pol.nets.behavior.mlp.layers[0].weight, w_saved)
     with pytest.raises(ValueError, match="seed"):
         load_policy_checkpoint(path, seed=5)
+    from hybridhrl.commands.policies import policy_env, resolve_policy
+
+    env = policy_env(str(path), tiny.scenario)  # `hybridhrl render --train-seed`
+    assert callable(resolve_policy(str(path), env, env.default_params, train_seed=1))
+    for name, seed, match in ((str(path), 5, "out of range"), ("rule", 0, "not a checkpoint"),
+                              ("scripted", 1, "not a checkpoint")):
+        with pytest.raises(ValueError, match=match):
+            resolve_policy(name, env, env.default_params, train_seed=seed)
 
 
 def test_checkpoint_of_another_observation_is_evaluated_with_it(tmp_path, tiny):

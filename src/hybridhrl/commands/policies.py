@@ -122,18 +122,24 @@ POLICIES: dict[str, Callable] = {
 DEFAULT_POLICY = "scripted"
 
 
-def resolve_policy(name: str | None, env, params) -> Callable:
-    """The policy_fn for `name` (default: the scripted driver).
+def resolve_policy(name: str | None, env, params, train_seed: int | None = None) -> Callable:
+    """The policy_fn for `name` (default: the scripted driver); for a checkpoint, its training
+    seed `train_seed` (default 0).
 
-    Raises ValueError naming the allowed choices for an unknown name.
+    Raises ValueError naming the allowed choices for an unknown name, and for a train_seed
+    given to a policy that is not a checkpoint.
     """
     name = name or DEFAULT_POLICY
     if name in POLICIES:
+        if train_seed is not None:
+            raise ValueError(f"train_seed: policy {name!r} is not a checkpoint; only a "
+                             "trained checkpoint has training seeds")
         return POLICIES[name](env, params)
     from hybridhrl.evaluate.policies import POLICY_FACTORIES, load_policy
 
     if name in POLICY_FACTORIES or not name.isidentifier():  # evaluation names, checkpoints
-        return from_policy(load_policy(name, env.config.scenario), params)
+        return from_policy(load_policy(name, env.config.scenario, train_seed=train_seed),
+                           params)
     raise ValueError(f"--policy {name!r} is unknown; choose one of {sorted(POLICIES)}")
 
 

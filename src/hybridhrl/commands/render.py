@@ -25,7 +25,10 @@ def add_arguments(parser):
     parser.add_argument("--steps", type=int_at_least(1), default=None,
                         help="episode length limit in steps (default: the scenario's max_steps)")
     parser.add_argument("--policy", default="scripted", metavar="NAME",
-                        help="who drives: scripted (default), rule, random")
+                        help="who drives: scripted (default), rule, random, or a checkpoint "
+                        "(RUN_DIR or RUN_DIR/policy.ckpt from hybridhrl train)")
+    parser.add_argument("--train-seed", type=int_at_least(0), default=None, metavar="I",
+                        help="a checkpoint: its training seed I drives (default: 0)")
     parser.add_argument("--fps", type=float_in(0.0, 100.0), default=10.0,
                         help="frame rate (default: 10, real time at dt = 0.1 s)")
     parser.add_argument("--scale", type=float_in(0.0, 200.0), default=None, metavar="PX_PER_M",
@@ -53,7 +56,7 @@ def run(args) -> int:
 
     env = policy_env(args.policy, scenario)
     params = env.default_params
-    policy_fn = resolve_policy(args.policy, env, params)
+    policy_fn = resolve_policy(args.policy, env, params, train_seed=args.train_seed)
     scale = DEFAULT_VIEW.pixels_per_metre * args.size / 640 if args.scale is None else args.scale
     view = View(pixels_per_metre=scale, width=args.size, height=args.size)
     max_steps = int(params.max_steps) if args.steps is None else args.steps
