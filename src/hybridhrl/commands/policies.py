@@ -129,13 +129,12 @@ def resolve_policy(name: str | None, env, params, train_seed: int | None = None)
     Raises ValueError naming the allowed choices for an unknown name, and for a train_seed
     given to a policy that is not a checkpoint.
     """
+    from hybridhrl.evaluate.policies import POLICY_FACTORIES, load_policy, refuse_train_seed
+
     name = name or DEFAULT_POLICY
     if name in POLICIES:
-        if train_seed is not None:
-            raise ValueError(f"train_seed: policy {name!r} is not a checkpoint; only a "
-                             "trained checkpoint has training seeds")
+        refuse_train_seed(name, train_seed)
         return POLICIES[name](env, params)
-    from hybridhrl.evaluate.policies import POLICY_FACTORIES, load_policy
 
     if name in POLICY_FACTORIES or not name.isidentifier():  # evaluation names, checkpoints
         return from_policy(load_policy(name, env.config.scenario, train_seed=train_seed),

@@ -63,6 +63,14 @@ def policy_names() -> list[str]:
     return sorted(POLICY_FACTORIES)
 
 
+def refuse_train_seed(name: str, train_seed: int | None) -> None:
+    """Raise ValueError when a training seed is asked of `name`, a policy that is not a
+    checkpoint (the rule, or `render`'s scripted and random drivers)."""
+    if train_seed is not None:
+        raise ValueError(f"train_seed: policy {name!r} is not a checkpoint; only a trained "
+                         "checkpoint has training seeds")
+
+
 def load_policy(name_or_path: str, scenario: str, ensemble: bool = False,
                 train_seed: int | None = None):
     """The Policy called `name_or_path` for `scenario` ('left_turn' / 'left-turn', ...). For a
@@ -83,9 +91,7 @@ def load_policy(name_or_path: str, scenario: str, ensemble: bool = False,
         if ensemble:
             raise ValueError(f"ensemble: policy {name_or_path!r} is not a checkpoint; an "
                              "ensemble averages the seeds of a trained checkpoint")
-        if train_seed is not None:
-            raise ValueError(f"train_seed: policy {name_or_path!r} is not a checkpoint; only "
-                             "a trained checkpoint has training seeds")
+        refuse_train_seed(name_or_path, train_seed)
         return POLICY_FACTORIES[name_or_path](name)
     path = checkpoint_file(name_or_path)
     if path is not None:
