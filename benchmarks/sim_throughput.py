@@ -17,7 +17,7 @@ import json
 import time
 
 # The measurement itself lives in the package, shared with `hybridhrl bench` and the demo.
-from hybridhrl.bench import make_rollout, measure  # noqa: F401  (re-exported for scripts)
+from hybridhrl.evaluate.throughput import make_rollout, measure  # noqa: F401  (re-exported for scripts)
 
 
 def measure_highway_env(steps: int = 300) -> dict | None:

@@ -8,14 +8,25 @@ import jax
 import numpy as np
 
 
-def _concrete(value):
-    """Return `value` as a numpy array, or None when it is a tracer (inside jit/vmap)."""
+class _Traced:
+    """Marker: the value is a tracer (inside jit/vmap) and cannot be checked."""
+
+
+def _concrete(owner: str, name: str, value):
+    """`value` as a float64 numpy array; `_Traced` for a tracer; ValueError naming
+    `owner.name` for anything that is not a real number or array of them (strings, booleans,
+    None, complex numbers, containers of those)."""
     if isinstance(value, jax.core.Tracer):
-        return None
+        return _Traced
+    if isinstance(value, (str, bytes, bool, type(None), dict, complex)):
+        raise ValueError(f"{owner}.{name} = {value!r} must be a number")
     try:
-        return np.asarray(value, dtype=np.float64)
+        arr = np.asarray(value)
     except (TypeError, ValueError):
-        return None
+        raise ValueError(f"{owner}.{name} = {value!r} must be a number") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{owner}.{name} = {value!r} must be a number")
+    return arr.astype(np.float64)
 
 
 def check_range(
@@ -32,8 +43,8 @@ def check_range(
 
     Works on scalars and on arrays (a batch of params for vmap); skipped for tracers.
     """
-    arr = _concrete(value)
-    if arr is None:
+    arr = _concrete(owner, name, value)
+    if arr is _Traced:
         return
     lo_ok = arr > low if low_open else arr >= low
     hi_ok = arr < high if high_open else arr <= high

@@ -38,6 +38,11 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         pass
 
 
+def atomic_write_text(path, text: str) -> None:
+    """Write `text` (UTF-8) to `path` atomically."""
+    atomic_write_bytes(Path(path), text.encode("utf-8"))
+
+
 def atomic_write_json(path, doc) -> None:
     """Write `doc` as indented JSON (newline-terminated) to `path` atomically."""
     atomic_write_bytes(Path(path), (json.dumps(doc, indent=2) + "\n").encode())

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from agent_scenes import (
+from scenes import (
     NORTHBOUND,
     ONCOMING_INNER,
     ONCOMING_OUTER,
@@ -18,7 +18,7 @@ from agent_scenes import (
     with_task,
 )
 
-from hybridhrl.agents.options import CONSERVATIVE, PROACTIVE
+from hybridhrl.control.options import CONSERVATIVE, PROACTIVE
 from hybridhrl.agents.rule import RulePolicy, RuleThresholds, arrival_time, rule_option
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
@@ -133,7 +133,8 @@ def test_unknown_scenario_is_rejected():
 
 
 def test_wait_in_box_stopping_point_is_clear_of_the_inner_oncoming_lane():
-    from hybridhrl.agents.options import layout_of, wait_stop_points
+    from hybridhrl.control.options import wait_stop_points
+    from hybridhrl.scenarios.base import layout_of
     from hybridhrl.scenarios.left_turn import EGO_ROUTE, conflict_y
     from hybridhrl.sim.collision import boxes_overlap
     from hybridhrl.sim.layout import pose_on_route

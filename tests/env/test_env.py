@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from hybridhrl import AutoReset, IntersectionEnv, replace_params
-from hybridhrl.env.env import layout_of
-from hybridhrl.env.events import EVENT_KEYS, SIGNAL_KEYS
+from hybridhrl.scenarios.base import layout_of
+from hybridhrl.env.events import StepInfo
 from hybridhrl.scenarios import SCENARIO_NAMES
 from hybridhrl.sim.bicycle import make_ego
 from hybridhrl.sim.collision import boxes_overlap
@@ -49,17 +49,13 @@ def test_reset_and_step_shapes(env):
     obs2, state2, reward, terminated, truncated, info = out
     assert obs2.shape == obs.shape and reward.shape == () and reward.dtype == jnp.float32
     assert terminated.dtype == jnp.bool_ and truncated.dtype == jnp.bool_
-    assert set(EVENT_KEYS) | set(SIGNAL_KEYS) <= set(info)
+    assert isinstance(info, StepInfo) and info.final_obs is None
+    assert float(info.speed) == float(state2.ego.speed)
+    assert float(info.steer) == float(state2.ego.steer)
     assert int(state2.step) == 1
     # Every float leaf of the state is float32 (no float64 creeping in).
     for leaf in jax.tree_util.tree_leaves(state2):
         assert leaf.dtype in (jnp.float32, jnp.int32, jnp.bool_), leaf.dtype
-
-
-def test_extended_observation():
-    env = IntersectionEnv("go_straight", observation="extended")
-    obs, _ = env.reset(jax.random.PRNGKey(0), env.default_params)
-    assert obs.shape == (32,) == (env.observation_size,)
 
 
 # ---------------------------------------------------------------- jit, vmap, determinism
@@ -159,8 +155,8 @@ def test_collision_event_when_the_ego_sits_on_a_car(env):
     state = put_ego(state, vx[i], vy[i], vh[i], veh.speed[i])
     _, _, reward, terminated, truncated, info = env.step(
         jax.random.PRNGKey(0), state, jnp.array([0.0, 0.0]), params)
-    assert bool(info["collision"]) and bool(terminated) and not bool(truncated)
-    assert not bool(info["success"]) and not bool(info["timeout"])
+    assert bool(info.collision) and bool(terminated) and not bool(truncated)
+    assert not bool(info.success) and not bool(info.timeout)
     assert float(reward) < -params.reward.collision_penalty + 1.0
 
 
@@ -170,7 +166,7 @@ def test_off_road_event(env):
     state = put_ego(state, 12.0, -12.0, 0.0, 1.0)  # in the corner between two arms
     _, _, reward, terminated, _, info = env.step(jax.random.PRNGKey(0), state, jnp.zeros(2),
                                                  params)
-    assert bool(info["off_road"]) and bool(terminated) and not bool(info["collision"])
+    assert bool(info.off_road) and bool(terminated) and not bool(info.collision)
 
 
 def test_success_event():
@@ -182,7 +178,7 @@ def test_success_event():
         state = put_ego(state, *pose, 5.0)
         _, _, reward, terminated, _, info = env.step(jax.random.PRNGKey(0), state, jnp.zeros(2),
                                                      params)
-        assert bool(info["success"]) and bool(terminated), scenario
+        assert bool(info.success) and bool(terminated), scenario
         assert float(reward) > 0.0
 
 
@@ -192,14 +188,14 @@ def test_truncation_at_max_steps_and_stuck_timeout(env):
     for _ in range(5):
         _, state, _, terminated, truncated, info = env.step(
             jax.random.PRNGKey(0), state, jnp.array([0.1, 0.0]), params)
-    assert bool(truncated) and not bool(terminated) and bool(info["timeout"])
+    assert bool(truncated) and not bool(terminated) and bool(info.timeout)
     params = replace_params(env.default_params, stuck_limit=0.3, density=0.0, ego_speed_max=0.0)
     _, state = env.reset(jax.random.PRNGKey(0), params)
     flags = []
     for _ in range(5):
         _, state, _, terminated, truncated, info = env.step(
             jax.random.PRNGKey(0), state, jnp.array([-1.0, 0.0]), params)
-        flags.append((bool(terminated), bool(info["stuck"]), bool(info["timeout"])))
+        flags.append((bool(terminated), bool(info.stuck), bool(info.timeout)))
     assert (True, True, True) in flags and not bool(truncated)
 
 
@@ -216,7 +212,7 @@ def test_auto_reset_starts_a_new_episode():
                                                 jnp.array([0.5, 0.0]), params)
         seen.append((int(state.step), bool(trunc)))
         if trunc:
-            assert not np.array_equal(np.asarray(info["final_obs"]), np.asarray(obs))
+            assert not np.array_equal(np.asarray(info.final_obs), np.asarray(obs))
     assert seen == [(1, False), (2, False), (0, True), (1, False), (2, False), (0, True),
                     (1, False)]
 
@@ -233,8 +229,8 @@ def brake_until_the_end(env, params, batch, steps):
             state, done, hit, timeout = carry
             _, nxt, _, term, trunc, info = env.step(k, state, brake, params)
             live = ~done
-            hit = hit | (live & (info["collision"] | info["off_road"]))
-            timeout = timeout | (live & info["timeout"])
+            hit = hit | (live & (info.collision | info.off_road))
+            timeout = timeout | (live & info.timeout)
             done = done | term | trunc
             state = jax.tree_util.tree_map(lambda a, b: jnp.where(live, a, b), nxt, state)
             return (state, done, hit, timeout), None
@@ -340,7 +336,7 @@ def test_step_batch_equals_vmapped_auto_reset(params_batched):
             else:
                 out = v_step(keys, state, act, params)
             obs, state, reward, term, trunc, info = out
-            return state, (obs, reward, term | trunc, info["final_obs"], state.ego.x,
+            return state, (obs, reward, term | trunc, info.final_obs, state.ego.x,
                            state.vehicles.s)
 
         return jax.lax.scan(body, state0, jax.random.split(jax.random.PRNGKey(1), steps))[1]

@@ -21,16 +21,21 @@ does not strand it in an oncoming lane.
 
 from __future__ import annotations
 
+import dataclasses
+import json
+from pathlib import Path
+
 import equinox as eqx
 import jax.numpy as jnp
 
-from hybridhrl.agents import options
+from hybridhrl._io import CONFIG_DIR
 from hybridhrl.agents.base import PolicyOutput, make_output
-from hybridhrl.agents.options import CONSERVATIVE, PROACTIVE
-from hybridhrl.agents.pid import ControllerParams, lookahead_distance, track_waypoint
+from hybridhrl.control import options
+from hybridhrl.control.options import CONSERVATIVE, PROACTIVE, option_action
+from hybridhrl.control.pid import ControllerParams
 from hybridhrl.scenarios import go_straight as gs
 from hybridhrl.scenarios import left_turn as lt
-from hybridhrl.scenarios.base import canonical_name
+from hybridhrl.scenarios.base import canonical_name, layout_of
 from hybridhrl.sim.layout import ROUTES_PER_ARM, STRAIGHT_OUTER
 from hybridhrl.sim.vehicles import vehicle_poses
 
@@ -56,6 +61,33 @@ class RuleThresholds(eqx.Module):
     gs_blocked_speed: float = 1.0  # go straight: a leader slower than this blocks [m/s]
 
 
+THRESHOLD_PREFIX = {"left_turn": "lt_", "go_straight": "gs_"}
+
+
+def thresholds_dict(th: RuleThresholds, scenario: str | None = None) -> dict:
+    """Threshold values by name; only `scenario`'s own (lt_* / gs_*) when it is given."""
+    prefix = "" if scenario is None else THRESHOLD_PREFIX[canonical_name(scenario)]
+    return {f.name: float(getattr(th, f.name)) for f in dataclasses.fields(th)
+            if f.name.startswith(prefix)}
+
+
+def tuned_preset_path(scenario: str) -> Path:
+    """Where the tuned thresholds of `scenario` are shipped (hybridhrl/configs/rule_*.json)."""
+    return CONFIG_DIR / f"rule_{canonical_name(scenario)}.json"
+
+
+def tuned_thresholds(scenario: str, path=None) -> RuleThresholds:
+    """Thresholds from the tuned preset file (the code defaults when the file is absent); only
+    the scenario's own thresholds are read, the others keep their defaults."""
+    path = tuned_preset_path(scenario) if path is None else Path(path)
+    if not path.exists():
+        return RuleThresholds()
+    doc = json.loads(path.read_text())
+    fields = set(thresholds_dict(RuleThresholds(), scenario))
+    values = {k: float(v) for k, v in doc.get("thresholds", {}).items() if k in fields}
+    return RuleThresholds(**values)
+
+
 class RuleState(eqx.Module):
     """Policy state: whether a lane change is being held."""
 
@@ -79,7 +111,7 @@ def arrival_time(distance, v, v_max, accel=ARRIVAL_ACCEL):
 
 def left_turn_conflicts(env_state, env_params):
     """Arrival times at each car's conflict point, shape (N,): (t_car, t_ego, relevant)."""
-    layout = options.layout_of(env_params)
+    layout = layout_of(env_params)
     ego, veh = env_state.ego, env_state.vehicles
     dist, crosses = lt.conflict_distance(layout, veh)
     lane = jnp.where(veh.route % ROUTES_PER_ARM == STRAIGHT_OUTER, 1, 0)
@@ -104,7 +136,7 @@ def adjacent_slot(env_state, env_params):
     """Gaps in the lane next to the ego's: (gap_ahead, gap_behind [m], follower closing [m/s]).
 
     Missing neighbours give a FREE gap (1e4 m)."""
-    layout = options.layout_of(env_params)
+    layout = layout_of(env_params)
     ego, veh = env_state.ego, env_state.vehicles
     adj = 1 - gs.ego_lane(layout, ego)
     lead, lead_ok, follow, follow_ok = gs.lane_neighbours(layout, ego, veh, adj)
@@ -118,7 +150,7 @@ def adjacent_slot(env_state, env_params):
 
 def lane_blocked(env_state, env_params, thresholds: RuleThresholds):
     """True when a slow leader stands in the ego's lane within the blocking distance."""
-    layout = options.layout_of(env_params)
+    layout = layout_of(env_params)
     own = gs.ego_lane(layout, env_state.ego)
     g_lane, v_lane, g_corr, v_corr = options.lane_leader(layout, env_state, env_params, own)
     gap = jnp.minimum(g_lane, g_corr)
@@ -144,21 +176,9 @@ def rule_option(scenario_name: str, env_state, env_params,
     return go_straight_option(env_state, env_params, thresholds)
 
 
-def option_action(scenario_name: str, option, env_state, env_params,
-                  ctrl: ControllerParams | None = None):
-    """Action (2,) of the controller executing `option`: pure pursuit on its reference path
-    at a speed-dependent look-ahead, speed loop on its speed profile."""
-    ctrl = ControllerParams() if ctrl is None else ctrl
-    ego = env_state.ego
-    ld = lookahead_distance(ego, ctrl)
-    x, y, _ = options.reference_path_point(scenario_name, option, env_state, env_params, ld)
-    v = options.option_target_speed(scenario_name, option, env_state, env_params)
-    return track_waypoint(ego, jnp.stack([x, y, v]), env_params.ego, ctrl, env_params.dt)
-
-
 def lane_change_done(env_state, env_params):
     """True when the ego is centred and aligned in the lane next to its start lane."""
-    layout = options.layout_of(env_params)
+    layout = layout_of(env_params)
     ego = env_state.ego
     x_t = gs.lane_centre_x(layout, 1 - env_state.task.start_lane)
     return (jnp.abs(ego.x - x_t) < LC_DONE_OFFSET) & (

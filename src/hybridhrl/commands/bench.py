@@ -25,7 +25,7 @@ def run(args) -> int:
 
     from tqdm.auto import tqdm
 
-    from hybridhrl.bench import format_row, measure
+    from hybridhrl.evaluate.throughput import format_row, measure
 
     settings = [(s, b) for s in scenarios_of(args.scenario) for b in args.batch]
     for scenario, batch in tqdm(settings, desc="bench", leave=False, disable=None):

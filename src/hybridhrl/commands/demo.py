@@ -43,20 +43,20 @@ def run(args) -> int:
 
     import jax
 
-    from hybridhrl.bench import format_row, measure
-    from hybridhrl.commands.policies import option_caption, resolve_policy
+    from hybridhrl.agents.scripted import ScriptedDriver
     from hybridhrl.env import IntersectionEnv
-    from hybridhrl.env.render import render_episode, rollout_frames
+    from hybridhrl.env.render import option_caption, render_episode, rollout_frames
+    from hybridhrl.evaluate.throughput import format_row, measure
 
     for scenario in scenarios:
         env = IntersectionEnv(scenario)
         params = env.default_params
         max_steps = int(params.max_steps) if args.steps is None else args.steps
-        policy_fn = resolve_policy("scripted", env, params)
+        policy = ScriptedDriver(scenario)
         label = scenario.replace("_", "-")
         with progress(max_steps, f"{label} episode") as bar:
             frames, outcome = rollout_frames(
-                env, params, jax.random.PRNGKey(args.seed), policy_fn, max_steps,
+                env, params, jax.random.PRNGKey(args.seed), policy, max_steps,
                 caption_fn=option_caption(scenario), progress=bar.update, return_outcome=True)
         path = render_episode(frames, out / f"{label}.gif", fps=args.fps)
         print(f"{label:12s} {len(frames) - 1:4d} steps, outcome {outcome:9s} -> {path}",

@@ -54,7 +54,7 @@ def run(args) -> int:
     seed = EVAL_SEED if args.seed is None else args.seed
     scenarios = scenarios_of(args.scenario)
     if args.scenario == "both" and str(args.policy).endswith(".ckpt"):
-        from hybridhrl.train.checkpoint import read_header  # a checkpoint knows its scenario
+        from hybridhrl.agents.checkpoint import read_header  # a checkpoint knows its scenario
 
         scenarios = [read_header(args.policy)["scenario"]]
     # fails early on a bad name

@@ -1,7 +1,7 @@
 """`hybridhrl render`: drive one episode with a policy and write it to GIF or MP4.
 
-The policy is chosen by name through `hybridhrl.commands.policies.resolve_policy` (the hook
-where learned agents and checkpoints plug in); the default is the scripted demo driver.
+The policy is a name or a checkpoint, resolved by `hybridhrl.evaluate.policies.load_policy`;
+the default is the scripted demo driver.
 """
 
 from __future__ import annotations
@@ -43,26 +43,27 @@ def run(args) -> int:
 
     import jax
 
-    from hybridhrl.commands.policies import option_caption, policy_env, resolve_policy
     from hybridhrl.env.render import (
         DEFAULT_VIEW,
         View,
         check_writer,
+        option_caption,
         render_episode,
         rollout_frames,
     )
+    from hybridhrl.evaluate.policies import env_for, load_policy
 
     check_writer(path)
 
-    env = policy_env(args.policy, scenario)
+    policy = load_policy(args.policy, scenario, train_seed=args.train_seed)
+    env = env_for(scenario, policy)
     params = env.default_params
-    policy_fn = resolve_policy(args.policy, env, params, train_seed=args.train_seed)
     scale = DEFAULT_VIEW.pixels_per_metre * args.size / 640 if args.scale is None else args.scale
     view = View(pixels_per_metre=scale, width=args.size, height=args.size)
     max_steps = int(params.max_steps) if args.steps is None else args.steps
     with progress(max_steps, f"{args.scenario} episode") as bar:
         frames, outcome = rollout_frames(
-            env, params, jax.random.PRNGKey(args.seed), policy_fn, max_steps, view=view,
+            env, params, jax.random.PRNGKey(args.seed), policy, max_steps, view=view,
             caption_fn=option_caption(scenario), progress=bar.update, return_outcome=True)
     render_episode(frames, path, fps=args.fps)
     print(f"{args.scenario}: {len(frames) - 1} steps, outcome {outcome} -> {path}")

@@ -13,7 +13,8 @@ import argparse
 import json
 import sys
 
-from hybridhrl.train.config import AGENTS, EXPLORATION_READINGS, PRESETS
+from hybridhrl.agents.names import AGENTS
+from hybridhrl.train.config import EXPLORATION_READINGS, PRESETS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -77,9 +78,9 @@ def build_config(args):
 
 
 def run(args) -> int:
+    from hybridhrl.agents.checkpoint import CheckpointError
     from hybridhrl.evaluate.seeds import train_seed
-    from hybridhrl.train.checkpoint import CheckpointError
-    from hybridhrl.train.tensorboard import TensorBoardUnavailable
+    from hybridhrl.train.logs import TensorBoardUnavailable
 
     try:
         config = build_config(args)

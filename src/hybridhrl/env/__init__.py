@@ -9,7 +9,7 @@ import importlib as _importlib
 _EXPORTS = {
     "ACTION_SIZE": "hybridhrl.env.env",
     "IntersectionEnv": "hybridhrl.env.env",
-    "layout_of": "hybridhrl.env.env",
+    "layout_of": "hybridhrl.scenarios.base",
     "make_env": "hybridhrl.env.env",
     "EnvConfig": "hybridhrl.env.params",
     "EnvParams": "hybridhrl.env.params",

@@ -15,6 +15,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from hybridhrl.env import events
+from hybridhrl.env.events import StepInfo
 from hybridhrl.env.observation import (
     TTC_MAX,
     build_observation,
@@ -22,23 +23,18 @@ from hybridhrl.env.observation import (
     time_to_collision,
 )
 from hybridhrl.env.params import EnvConfig, EnvParams, default_params
-from hybridhrl.env.reward import default_reward
+from hybridhrl.env.rewards import default_reward
 from hybridhrl.env.state import EnvState
 from hybridhrl.scenarios import get_scenario
-from hybridhrl.scenarios.base import uses_conflict_gaps
+from hybridhrl.scenarios.base import layout_of, uses_conflict_gaps
 from hybridhrl.sim.bicycle import step_bicycle
-from hybridhrl.sim.layout import Layout, make_layout
+from hybridhrl.sim.layout import Layout
 from hybridhrl.sim.signal import arm_signals
 from hybridhrl.sim.traffic import reenter, step_traffic
 from hybridhrl.sim.vehicles import vehicle_poses, vehicle_velocity
 
 ACTION_SIZE = 2
 TTC_MARGIN = 1.0  # [m] added to the half widths to form the TTC collision radius
-
-
-def layout_of(params: EnvParams) -> Layout:
-    """The intersection geometry for `params` (cheap; recomputed inside each call)."""
-    return make_layout(params.lane_width, params.arm_length, params.stop_line_gap)
 
 
 class IntersectionEnv:
@@ -94,8 +90,9 @@ class IntersectionEnv:
 
         Returns (obs, state, reward, terminated, truncated, info). `terminated` is collision,
         off-road, success or being stuck; `truncated` is reaching `max_steps` otherwise.
-        `info` holds the event flags (collision, off_road, timeout, success) and the step
-        signals (jerk_long, jerk_lat, lane_deviation, min_ttc, speed, accel, steer).
+        `info` is a `StepInfo`: the event flags (collision, off_road, timeout, success,
+        stuck) and the step signals (jerk_long, jerk_lat, lane_deviation, min_ttc, speed,
+        accel, steer).
         """
         layout = layout_of(params)
         action = jnp.asarray(action, jnp.float32)
@@ -114,26 +111,21 @@ class IntersectionEnv:
             wait_time=state.wait_time + jnp.where(waiting, params.dt, 0.0),
         )
         obs, info = self._observe(layout, state, params)
-        collision = info["collision"]
-        off_road = info["off_road"] & ~collision
-        success = info["success"] & ~collision & ~off_road
+        collision = info.collision
+        off_road = info.off_road & ~collision
+        success = info.success & ~collision & ~off_road
         stuck = (state.wait_time >= params.stuck_limit) & ~collision & ~off_road & ~success
         time_up = (state.step >= params.max_steps) & ~collision & ~off_road & ~success & ~stuck
-        info = {
-            **info,
-            "collision": collision,
-            "off_road": off_road,
-            "success": success,
-            "timeout": stuck | time_up,
-            "stuck": stuck,
-        }
+        info = info.replace(collision=collision, off_road=off_road, success=success,
+                            timeout=stuck | time_up, stuck=stuck)
         reward = default_reward(info, params.reward)
         terminated = collision | off_road | success | stuck
         return obs, state, reward, terminated, time_up, info
 
     # ------------------------------------------------------------------ observation
     def _observe(self, layout: Layout, state: EnvState, params: EnvParams):
-        """Observation vector and the step's raw events/signals (before precedence)."""
+        """Observation vector and the step's `StepInfo` with the raw events (before
+        precedence; timeout and stuck are left False for `step` to fill)."""
         ego, veh = state.ego, state.vehicles
         vx, vy, vh = vehicle_poses(layout, veh)
         vvx, vvy = vehicle_velocity(vh, veh.speed)
@@ -143,34 +135,34 @@ class IntersectionEnv:
         idx, present = self.scenario.targets(layout, ego, veh, state.task,
                                              self.config.observation)
         dx, dy = vx[idx] - ego.x, vy[idx] - ego.y
-        c, s = jnp.cos(ego.heading), jnp.sin(ego.heading)
         tgt = {
             "speed": veh.speed[idx],
             "accel": veh.accel[idx],
             "heading": vh[idx],
             "dist": jnp.hypot(dx, dy),
             "ttc": ttc_all[idx],
-            "dx": c * dx + s * dy,
-            "dy": -s * dx + c * dy,
         }
         if uses_conflict_gaps(self.config.observation):
             tgt["car_gap"], tgt["ego_gap"] = self.scenario.conflict_gaps(layout, ego, veh, idx)
         lane_dev = self.scenario.lane_deviation(layout, ego, state.task)
         obs = build_observation(self.config.observation, ego, state.wait_time, params.stuck_limit,
-                                tgt, present, lane_dev, params.lane_width, params.ego.max_steer)
-        info = {
-            "collision": events.collides(ego, params.ego, vx, vy, vh, veh),
-            "off_road": events.off_road(layout, ego, params.ego),
-            "success": self.scenario.success(layout, ego, params.goal_distance,
-                                             params.goal_heading_tol),
-            "jerk_long": ego.jerk_long,
-            "jerk_lat": ego.jerk_lat,
-            "lane_deviation": lane_dev,
-            "min_ttc": jnp.min(jnp.where(veh.valid, ttc_all, TTC_MAX)),
-            "speed": ego.speed,
-            "accel": ego.accel,
-            "steer": ego.steer,
-        }
+                                tgt, present)
+        no = jnp.bool_(False)
+        info = StepInfo(
+            collision=events.collides(ego, params.ego, vx, vy, vh, veh),
+            off_road=events.off_road(layout, ego, params.ego),
+            success=self.scenario.success(layout, ego, params.goal_distance,
+                                          params.goal_heading_tol),
+            timeout=no,
+            stuck=no,
+            jerk_long=ego.jerk_long,
+            jerk_lat=ego.jerk_lat,
+            lane_deviation=lane_dev,
+            min_ttc=jnp.min(jnp.where(veh.valid, ttc_all, TTC_MAX)),
+            speed=ego.speed,
+            accel=ego.accel,
+            steer=ego.steer,
+        )
         return obs, info
 
 

@@ -1,7 +1,10 @@
-"""Per-step events and signals, as separate pure functions of the state."""
+"""Per-step events and signals: pure functions of the state, and the typed `StepInfo`."""
 
 from __future__ import annotations
 
+import dataclasses
+
+import equinox as eqx
 import jax.numpy as jnp
 
 from hybridhrl.sim.collision import box_off_road, boxes_overlap
@@ -19,5 +22,27 @@ def off_road(layout, ego, ego_p):
     return box_off_road(layout, ego.x, ego.y, ego.heading, ego_p.length, ego_p.width)
 
 
-EVENT_KEYS = ("collision", "off_road", "timeout", "success")
-SIGNAL_KEYS = ("jerk_long", "jerk_lat", "lane_deviation", "min_ttc", "speed", "accel", "steer")
+class StepInfo(eqx.Module):
+    """What one env step reports; every field has the batch shape (...).
+
+    The four outcome flags are exclusive (precedence collision, off-road, success, stuck /
+    time limit); `timeout` covers both being stuck and reaching `max_steps`.
+    """
+
+    collision: jnp.ndarray  # bool, the ego box overlaps a background car
+    off_road: jnp.ndarray  # bool, a corner of the ego box left the drivable surface
+    success: jnp.ndarray  # bool, the ego reached its goal lane, aligned
+    timeout: jnp.ndarray  # bool, stuck waiting past the limit or max_steps reached
+    stuck: jnp.ndarray  # bool, the stuck part of `timeout`
+    jerk_long: jnp.ndarray  # ego longitudinal jerk [m/s^3]
+    jerk_lat: jnp.ndarray  # ego lateral jerk [m/s^3]
+    lane_deviation: jnp.ndarray  # distance of the ego from its lane / path centre [m]
+    min_ttc: jnp.ndarray  # smallest time-to-collision with any car [s], capped
+    speed: jnp.ndarray  # ego speed [m/s]
+    accel: jnp.ndarray  # ego acceleration applied [m/s^2]
+    steer: jnp.ndarray  # ego steering angle applied [rad]
+    final_obs: jnp.ndarray | None = None  # (..., D) last obs of the episode (AutoReset only)
+
+    def replace(self, **changes) -> StepInfo:
+        return dataclasses.replace(self, **changes)
+

@@ -11,7 +11,7 @@ Action levels (each is one layer of the HybridHRL hierarchy):
   discrete    Discrete(throttle_bins * steering_bins): index = i_throttle * steering_bins +
               i_steering, bins evenly spaced in [-1, 1].
   behavior    Discrete(2): the option (0 WAIT/FOLLOW, 1 GO/LANE_CHANGE); the built-in
-              controller (hybridhrl.agents.rule.option_action) drives it.
+              controller (hybridhrl.control.options.option_action) drives it.
   waypoint    Discrete(2 * K): index = option * K + waypoint, K the waypoint grid size; the
               built-in PID tracks the chosen waypoint of that option's reference path.
 
@@ -36,10 +36,18 @@ import jax.numpy as jnp
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from hybridhrl.control.options import CONSERVATIVE, option_action
+from hybridhrl.control.pid import ControllerParams
+from hybridhrl.control.waypoints import (
+    WaypointGrid,
+    num_waypoints,
+    waypoint_action,
+    waypoint_targets,
+)
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import EnvConfig, default_params
+from hybridhrl.env.rewards import hybrid_reward
 from hybridhrl.env.wrappers import reset_where_done
-from hybridhrl.train.hybrid_reward import CONSERVATIVE, hybrid_reward
 
 ACTION_LEVELS = ("continuous", "discrete", "behavior", "waypoint")
 OBS_BOUND = 10.0
@@ -121,12 +129,8 @@ class _Core:
         self.grid = None
         self.ctrl = None
         if action_level in ("behavior", "waypoint"):
-            from hybridhrl.agents.pid import ControllerParams
-
             self.ctrl = ControllerParams()
         if action_level == "waypoint":
-            from hybridhrl.agents.waypoints import WaypointGrid, num_waypoints
-
             self.grid = waypoint_grid or WaypointGrid()
             self.num_waypoints = num_waypoints(self.grid)
         self.reset_fn = jax.jit(self._reset)
@@ -160,13 +164,9 @@ class _Core:
             cont = jnp.stack([self.throttle_values[a // ns], self.steering_values[a % ns]])
             return cont, jnp.int32(CONSERVATIVE)
         if self.level == "behavior":
-            from hybridhrl.agents.rule import option_action
-
             option = jnp.asarray(action, jnp.int32)
             cont = option_action(self.scenario, option, state, self.params, self.ctrl)
             return jnp.asarray(cont, jnp.float32), option
-        from hybridhrl.agents.waypoints import waypoint_action, waypoint_targets
-
         a = jnp.asarray(action, jnp.int32)
         option = a // self.num_waypoints
         targets = waypoint_targets(self.scenario, option, state, self.params, self.grid)
@@ -185,7 +185,7 @@ class _Core:
         cont, option = self._decode(action, state)
         obs, state, reward, term, trunc, info = self.env.step(key_step, state, cont, self.params)
         layers = hybrid_reward(info, option, self.params.reward)
-        info = {k: info[k] for k in _INFO_FLOAT_KEYS + _INFO_BOOL_KEYS}
+        info = {k: getattr(info, k) for k in _INFO_FLOAT_KEYS + _INFO_BOOL_KEYS}
         info.update({f"reward_{k}": v for k, v in layers.items()})
         info["option"] = option
         return key, jnp.clip(obs, -OBS_BOUND, OBS_BOUND), state, reward, term, trunc, info

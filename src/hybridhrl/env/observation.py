@@ -8,9 +8,7 @@ Layout of the `paper` vector (24 features):
                present flag, speed / V_SCALE, accel / A_SCALE,
                (heading - ego heading) / pi, distance to the ego / DIST_SCALE,
                time-to-collision with the ego / TTC_MAX
-The `extended` vector appends, per target, the position in the ego frame (dx, dy) / DIST_SCALE,
-and for the ego its steering angle / max_steer and the lane-centre deviation / lane width
-(32 features). The `conflict` vector appends, per target, where its path meets the ego's
+The `conflict` vector appends, per target, where its path meets the ego's
 (`Scenario.conflict_gaps`): the car's and the ego's distance to that point / DIST_SCALE, clipped
 to +-CONFLICT_CLIP (30 features). In the left turn these say which oncoming lane a car is in,
 which the paper's distance and TTC leave open (the ego meets the far lane later). The
@@ -36,19 +34,14 @@ TTC_MAX = 10.0  # [s] time-to-collision cap (no closing motion gives TTC_MAX)
 
 EGO_FEATURES = 6
 TARGET_FEATURES = 6
-EXTENDED_TARGET_FEATURES = 2
-EXTENDED_EGO_FEATURES = 2
 CONFLICT_TARGET_FEATURES = 2
 CONFLICT_CLIP = 2.0  # in units of DIST_SCALE
 ARRIVAL_MIN_SPEED = 0.5  # [m/s] floor of the speed that divides car_gap (stopped cars)
 
 
 def observation_size(mode: str) -> int:
-    """Length of the observation vector for `mode` ('paper', 'extended', 'conflict' or
-    'conflict_time')."""
+    """Length of the observation vector for `mode` ('paper', 'conflict' or 'conflict_time')."""
     base = EGO_FEATURES + NUM_TARGETS * TARGET_FEATURES
-    if mode == "extended":
-        return base + NUM_TARGETS * EXTENDED_TARGET_FEATURES + EXTENDED_EGO_FEATURES
     if mode == "conflict":
         return base + NUM_TARGETS * CONFLICT_TARGET_FEATURES
     if mode == "conflict_time":
@@ -81,13 +74,12 @@ def arrival_time(car_gap, speed):
     return jnp.clip(t, -1.0, 1.0)
 
 
-def build_observation(mode, ego, wait_time, stuck_limit, tgt, present, lane_dev, lane_width,
-                      max_steer):
+def build_observation(mode, ego, wait_time, stuck_limit, tgt, present):
     """Assemble the normalized vector from ego and per-target quantities.
 
     Args:
-      tgt: dict of per-target arrays of shape (3,): speed, accel, heading, dist, ttc, dx, dy,
-        and for 'conflict' car_gap, ego_gap [m].
+      tgt: dict of per-target arrays of shape (3,): speed, accel, heading, dist, ttc, and
+        for the conflict modes car_gap, ego_gap [m].
       present: bool (3,).
     """
     ego_feats = jnp.stack([
@@ -108,9 +100,6 @@ def build_observation(mode, ego, wait_time, stuck_limit, tgt, present, lane_dev,
         tgt["ttc"] / TTC_MAX,
     ], axis=-1) * p[:, None]
     parts = [ego_feats, target_feats.reshape(-1)]
-    if mode == "extended":
-        ext = jnp.stack([tgt["dx"], tgt["dy"]], axis=-1) / DIST_SCALE * p[:, None]
-        parts += [ext.reshape(-1), jnp.stack([ego.steer / max_steer, lane_dev / lane_width])]
     if uses_conflict_gaps(mode):
         gaps = jnp.stack([tgt["car_gap"], tgt["ego_gap"]], axis=-1) / DIST_SCALE
         parts.append((jnp.clip(gaps, -CONFLICT_CLIP, CONFLICT_CLIP) * p[:, None]).reshape(-1))

@@ -13,7 +13,7 @@ from hybridhrl.sim.idm import IDMParams
 from hybridhrl.sim.signal import SignalParams
 from hybridhrl.sim.traffic import TrafficParams
 
-OBSERVATION_MODES = ("paper", "extended", "conflict", "conflict_time")
+OBSERVATION_MODES = ("paper", "conflict", "conflict_time")
 MAX_VEHICLE_SLOTS = 64
 
 
@@ -24,9 +24,9 @@ class EnvConfig:
     Attributes:
       scenario: 'left_turn' or 'go_straight' (dashes accepted).
       max_vehicles: number of background-vehicle slots, 2..64.
-      observation: 'paper' (the paper's features), 'extended' (adds relative positions),
-        'conflict' (adds each target's and the ego's distance to where their paths meet) or
-        'conflict_time' (adds to 'conflict' each target's time to reach that point).
+      observation: 'paper' (the paper's features), 'conflict' (adds each target's and the
+        ego's distance to where their paths meet) or 'conflict_time' (adds to 'conflict' each
+        target's time to reach that point).
     """
 
     scenario: str = "left_turn"
@@ -55,20 +55,10 @@ class RewardParams(eqx.Module):
     lane_deviation_penalty: float = 0.1  # per metre of lane-centre deviation and step
     unsafe_ttc: float = 1.5  # [s]; time-to-collision below this is unsafe
     unsafe_penalty: float = 0.1  # per unsafe step
-    # Hybrid reward only: share of the collision penalty also charged to the behavior layer
-    # when the conservative option (WAIT / FOLLOW) was active. 0 is DESIGN.md's table (the
-    # action layer alone pays); see hybridhrl.train.hybrid_reward.
-    conservative_collision_share: float = 0.0
-    # Hybrid reward only: share of the collision penalty also charged to the action layer
-    # (throttle; the three-layer trajectory layer) when the proactive option (GO /
-    # LANE_CHANGE) was active. 0 is DESIGN.md's table (behavior alone pays).
-    proactive_collision_share: float = 0.0
 
     def __check_init__(self):
         for f in dataclasses.fields(self):
             check_range("RewardParams", f.name, getattr(self, f.name), 0.0)
-        for name in ("conservative_collision_share", "proactive_collision_share"):
-            check_range("RewardParams", name, getattr(self, name), 0.0, 1.0)
 
 
 class EnvParams(eqx.Module):

@@ -19,9 +19,10 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -32,7 +33,9 @@ except ImportError:  # pragma: no cover - exercised only without the extra
     Image = ImageDraw = ImageFont = None
 
 from hybridhrl._checks import check_range
-from hybridhrl.env.env import layout_of
+from hybridhrl.control.options import OPTION_NAMES
+from hybridhrl.env.rewards import OUTCOMES
+from hybridhrl.scenarios.base import canonical_name, layout_of
 from hybridhrl.sim.signal import GREEN, YELLOW, arm_signals
 from hybridhrl.sim.vehicles import vehicle_poses
 
@@ -290,13 +293,11 @@ def ego_pixel(state, view: View | None = None) -> tuple[int, int]:
 
 
 # ---------------------------------------------------------------------------- episodes
-PolicyFn = Callable[[jnp.ndarray, object, jnp.ndarray], jnp.ndarray]
-
-
 def outcome_of(info) -> str:
-    """The episode's outcome from the last step's info: success/collision/off-road/timeout."""
-    for key in ("success", "collision", "off_road", "timeout"):
-        if bool(info[key]):
+    """The episode's outcome from the last step's `StepInfo`: success / collision / off-road /
+    timeout."""
+    for key in OUTCOMES:
+        if bool(getattr(info, key)):
             return key.replace("_", "-")
     return "running"
 
@@ -311,16 +312,16 @@ def _jit_step(env, key, state, action, params):
     return env.step(key, state, action, params)
 
 
-def rollout_frames(env, params, key, policy_fn: PolicyFn, max_steps: int, *,
+def rollout_frames(env, params, key, policy, max_steps: int, *,
                    view: View | None = None, caption_fn=None, progress=None,
                    return_outcome: bool = False):
     """Run one episode (Python loop over jitted steps) and render every state.
 
     Args:
       env, params: the environment and its params.
-      key: PRNG key of the episode (reset and steps).
-      policy_fn: (obs (D,), state, key) -> action (2,), or an object with an `.action`
-        (2,) such as `agents.base.PolicyOutput`; called eagerly, may be jitted.
+      key: PRNG key of the episode (reset, policy init and steps).
+      policy: any object with the `agents.base.Policy` methods `init` and `act` (learned,
+        rule or scripted); both are jitted here.
       max_steps: stop after this many steps even if the episode is still running.
       view: the `View` of every frame.
       caption_fn: optional (step, policy output, info) -> str for each frame after the
@@ -333,14 +334,16 @@ def rollout_frames(env, params, key, policy_fn: PolicyFn, max_steps: int, *,
       `return_outcome`, (frames, outcome).
     """
     check_range("rollout_frames", "max_steps", max_steps, 0)
-    key_reset, key_run = jax.random.split(key)
+    key_reset, key_init, key_run = jax.random.split(key, 3)
     obs, state = _jit_reset(env, key_reset, params)
+    act = eqx.filter_jit(policy.act)
+    policy_state = eqx.filter_jit(policy.init)(key_init, obs, state, params)
     frames = [render_frame(env, state, params, caption="start", view=view)]
     outcome = "running"
     for t in range(int(max_steps)):
         key_run, key_act, key_step = jax.random.split(key_run, 3)
-        out = policy_fn(obs, state, key_act)
-        action = jnp.asarray(getattr(out, "action", out), jnp.float32)
+        out, policy_state = act(key_act, policy_state, obs, state, params)
+        action = jnp.asarray(out.action, jnp.float32)
         obs, state, _, terminated, truncated, info = _jit_step(env, key_step, state, action,
                                                                params)
         done = bool(terminated | truncated)
@@ -427,3 +430,16 @@ def check_writer(path) -> Path:
         raise ValueError(f"episode file {str(path)!r}: unknown suffix {suffix!r}; "
                          "use .gif or .mp4")
     return path
+
+
+def option_caption(scenario: str):
+    """A caption_fn for `rollout_frames`: the option's name (when the policy reports one),
+    throttle and steering."""
+    names = OPTION_NAMES[canonical_name(scenario)]
+
+    def caption(t, out, info):
+        text = _default_caption(out.action)
+        option = int(out.option)
+        return f"{names[option]}   {text}" if 0 <= option < len(names) else text
+
+    return caption

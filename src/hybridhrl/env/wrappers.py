@@ -63,7 +63,7 @@ class AutoReset:
     """Resets an episode inside `step` when it ends, so that `lax.scan` can run forever.
 
     The returned obs/state are those of the new episode where it ended; the last observation of
-    the finished episode is in `info["final_obs"]`. `reward`, `terminated`, `truncated` and the
+    the finished episode is in `info.final_obs`. `reward`, `terminated`, `truncated` and the
     event flags refer to the step that ended it.
 
     `step` is for one env (batch it with `jax.vmap`); it computes a reset every step and keeps
@@ -95,7 +95,7 @@ class AutoReset:
         done = terminated | truncated
         state_out = _select(done, state_reset, state_next)
         obs_out = jnp.where(done, obs_reset, obs)
-        info = {**info, "final_obs": obs}
+        info = info.replace(final_obs=obs)
         return obs_out, state_out, reward, terminated, truncated, info
 
     def step_batch(self, keys, states, actions, params, *, params_batched: bool = False,
@@ -129,5 +129,5 @@ class AutoReset:
             lambda keys, rows: v_reset(keys, _take_rows(params, rows) if params_batched
                                        else params),
             done, keys_reset, (obs, state_next), k)
-        info = {**info, "final_obs": obs}
+        info = info.replace(final_obs=obs)
         return obs_out, state_out, reward, terminated, truncated, info

@@ -9,16 +9,16 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 
 import jax
 import numpy as np
 
 from hybridhrl._io import atomic_write_json
 from hybridhrl.env.params import default_params
+from hybridhrl.env.rewards import OUTCOMES
 from hybridhrl.evaluate.metrics import summarize
 from hybridhrl.evaluate.policies import env_for
-from hybridhrl.evaluate.rollout import OUTCOMES, case_keys, rollout
+from hybridhrl.evaluate.rollout import case_keys, rollout
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 from hybridhrl.scenarios.base import canonical_name
 
@@ -83,16 +83,3 @@ def evaluate_policy(scenario: str, policy, *, policy_name: str | None = None,
 def write_result(path, doc: dict) -> None:
     """Write the result JSON atomically (temp file, fsync, rename)."""
     atomic_write_json(path, doc)
-
-
-def check_writable(path) -> str | None:
-    """None when `path` can be written, else a one-line reason."""
-    p = Path(path)
-    if p.exists() and p.is_dir():
-        return f"--out {path!s} is a directory"
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.exists():
-        return f"--out {path!s}: directory {parent!s} does not exist"
-    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
-        return f"--out {path!s} is not writable"
-    return None

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from hybridhrl.evaluate.rollout import OUTCOMES
+from hybridhrl.env.rewards import OUTCOMES
 
 METRIC_KEYS = ("success", "collision", "off_road", "timeout", "behavior_reward",
                "throttle_reward", "steering_reward", "return", "steps", "min_ttc", "mean_jerk",
@@ -72,16 +72,3 @@ def mean_interval(values, z: float = 1.96) -> tuple[float, float, float]:
         return m, m, m
     half = z * float(np.std(v, ddof=1)) / math.sqrt(v.size)
     return m, m - half, m + half
-
-
-def by_group(rec, groups, dt: float = 0.1) -> dict:
-    """Metrics per group label (e.g. blocked lane), `groups` an int array (E,)."""
-    g = np.asarray(groups)
-    out = {}
-    for label in np.unique(g):
-        mask = g == label
-        sub = type("Sub", (), {f: _np(getattr(rec, f))[mask] for f in (
-            "outcome", "steps", "ret", "behavior_reward", "throttle_reward", "steering_reward",
-            "min_ttc", "jerk_sum", "proactive_steps")})
-        out[int(label)] = summarize(sub, dt)
-    return out

@@ -1,9 +1,12 @@
-"""Policy lookup by name (and, later, by checkpoint path) for evaluation and rendering.
+"""The one policy registry: a name or a checkpoint path -> an `agents.base.Policy`.
 
-`load_policy(name_or_path, scenario)` returns an `agents.base.Policy`. Extend `POLICY_FACTORIES`
-(name -> factory(scenario) -> Policy), or `load_policy` for paths (the training helper's
-checkpoints). `hybridhrl render --policy` resolves names through
-`hybridhrl.commands.policies.resolve_policy`, which falls back to `load_policy`.
+    policy = load_policy("rule", "left_turn")            # the tuned rule baseline
+    policy = load_policy("runs/lt", "left_turn", train_seed=2)   # a `hybridhrl train` run
+
+Names: `rule` (the paper's baseline with its tuned thresholds), `scripted` (a rule-free demo
+driver) and `random`. Anything else is read as a checkpoint: a `.ckpt` file or a
+`hybridhrl train --out` folder (its policy.ckpt). `evaluate`, `render`, `ceiling` and `oracle`
+all resolve policies here.
 """
 
 from __future__ import annotations
@@ -15,36 +18,41 @@ from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 
 
 def _rule(scenario: str):
-    from hybridhrl.agents.rule import RulePolicy
-    from hybridhrl.evaluate.tune import load_preset
+    from hybridhrl.agents.rule import RulePolicy, tuned_thresholds
 
-    return RulePolicy(scenario, load_preset(scenario))
+    return RulePolicy(scenario, tuned_thresholds(scenario))
 
 
-POLICY_FACTORIES: dict[str, Callable] = {"rule": _rule}
+def _scripted(scenario: str):
+    from hybridhrl.agents.scripted import ScriptedDriver
+
+    return ScriptedDriver(scenario)
+
+
+def _random(scenario: str):
+    from hybridhrl.agents.scripted import RandomDriver
+
+    del scenario
+    return RandomDriver()
+
+
+# name -> factory(scenario) -> Policy (factories import their agent lazily).
+POLICIES: dict[str, Callable] = {"rule": _rule, "scripted": _scripted, "random": _random}
+
+
+def policy_names() -> list[str]:
+    return sorted(POLICIES)
 
 
 def checkpoint_file(name_or_path: str) -> Path | None:
     """The checkpoint file `name_or_path` names: a .ckpt file, or a `hybridhrl train --out`
-    folder (its policy.ckpt); None for a policy name."""
-    if name_or_path in POLICY_FACTORIES:
+    folder (its policy.ckpt); None for a policy name or anything else."""
+    if name_or_path in POLICIES:
         return None
     p = Path(str(name_or_path))
     if p.is_dir():
         return p / "policy.ckpt"
     return p if p.suffix == ".ckpt" else None
-
-
-def _checkpoint(p: Path, scenario: str, ensemble: bool = False, train_seed: int = 0):
-    """A trained agent from `hybridhrl train` output (`checkpoint_file`): its training seed
-    `train_seed`, or with `ensemble` all its seeds acting on their mean Q-values."""
-    from hybridhrl.train.driver import load_policy_checkpoint
-
-    policy, header = load_policy_checkpoint(p, seed=train_seed, ensemble=ensemble)
-    if header["scenario"] != scenario:
-        raise ValueError(f"checkpoint {str(p)!r} was trained on {header['scenario']!r}; "
-                         f"evaluate it with --scenario {header['scenario'].replace('_', '-')}")
-    return policy
 
 
 def observation_of(policy) -> str:
@@ -59,26 +67,15 @@ def env_for(scenario: str, policy):
     return IntersectionEnv(canonical_name(scenario), observation=observation_of(policy))
 
 
-def policy_names() -> list[str]:
-    return sorted(POLICY_FACTORIES)
-
-
-def refuse_train_seed(name: str, train_seed: int | None) -> None:
-    """Raise ValueError when a training seed is asked of `name`, a policy that is not a
-    checkpoint (the rule, or `render`'s scripted and random drivers)."""
-    if train_seed is not None:
-        raise ValueError(f"train_seed: policy {name!r} is not a checkpoint; only a trained "
-                         "checkpoint has training seeds")
-
-
 def load_policy(name_or_path: str, scenario: str, ensemble: bool = False,
                 train_seed: int | None = None):
     """The Policy called `name_or_path` for `scenario` ('left_turn' / 'left-turn', ...). For a
     checkpoint: its training seed `train_seed` (default 0), or with `ensemble` the ensemble
     of all its seeds.
 
-    Raises ValueError naming the allowed choices for an unknown scenario or policy, and for a
-    train_seed given to a named policy, given with `ensemble`, or out of the checkpoint's range.
+    Raises ValueError (a CheckpointError for a bad file) naming the allowed choices for an
+    unknown scenario or policy, and for a train_seed given to a named policy, given with
+    `ensemble`, or out of the checkpoint's range.
     """
     name = canonical_name(str(scenario))
     if name not in SCENARIO_NAMES:
@@ -87,13 +84,24 @@ def load_policy(name_or_path: str, scenario: str, ensemble: bool = False,
     if ensemble and train_seed is not None:
         raise ValueError(f"train_seed = {train_seed}: an ensemble holds all the seeds of a "
                          "checkpoint; give one or the other")
-    if name_or_path in POLICY_FACTORIES:
+    if name_or_path in POLICIES:
         if ensemble:
             raise ValueError(f"ensemble: policy {name_or_path!r} is not a checkpoint; an "
                              "ensemble averages the seeds of a trained checkpoint")
-        refuse_train_seed(name_or_path, train_seed)
-        return POLICY_FACTORIES[name_or_path](name)
+        if train_seed is not None:
+            raise ValueError(f"train_seed: policy {name_or_path!r} is not a checkpoint; only "
+                             "a trained checkpoint has training seeds")
+        return POLICIES[name_or_path](name)
     path = checkpoint_file(name_or_path)
-    if path is not None:
-        return _checkpoint(path, name, ensemble, 0 if train_seed is None else train_seed)
-    raise ValueError(f"unknown policy {name_or_path!r}; choose one of {policy_names()}")
+    if path is None:
+        raise ValueError(f"unknown policy {name_or_path!r}; choose one of {policy_names()} "
+                         "or give a checkpoint (a .ckpt file or a `hybridhrl train --out` "
+                         "folder)")
+    from hybridhrl.agents.checkpoint import load_policy_checkpoint
+
+    policy, header = load_policy_checkpoint(path, seed=0 if train_seed is None else train_seed,
+                                            ensemble=ensemble)
+    if header["scenario"] != name:
+        raise ValueError(f"checkpoint {str(path)!r} was trained on {header['scenario']!r}; "
+                         f"evaluate it with --scenario {header['scenario'].replace('_', '-')}")
+    return policy

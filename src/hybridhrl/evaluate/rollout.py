@@ -15,11 +15,18 @@ import jax
 import jax.numpy as jnp
 
 from hybridhrl.env.observation import TTC_MAX
+from hybridhrl.env.rewards import (
+    COLLISION,
+    OFF_ROAD,
+    OUTCOMES,
+    SUCCESS,
+    TIMEOUT,
+    hybrid_reward,
+)
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
-from hybridhrl.train.hybrid_reward import hybrid_reward
 
-OUTCOMES = ("success", "collision", "off_road", "timeout")
-SUCCESS, COLLISION, OFF_ROAD, TIMEOUT = 0, 1, 2, 3
+__all__ = ["COLLISION", "OFF_ROAD", "OUTCOMES", "SUCCESS", "TIMEOUT", "EpisodeRecord",
+           "Trajectory", "as_dynamic", "case_keys", "episode_batch", "rollout"]
 
 
 class EpisodeRecord(eqx.Module):
@@ -63,8 +70,8 @@ def _freeze(done, old, new):
 
 
 def _outcome(info):
-    return jnp.where(info["collision"], COLLISION, jnp.where(
-        info["off_road"], OFF_ROAD, jnp.where(info["success"], SUCCESS, TIMEOUT))).astype(jnp.int32)
+    return jnp.where(info.collision, COLLISION, jnp.where(
+        info.off_road, OFF_ROAD, jnp.where(info.success, SUCCESS, TIMEOUT))).astype(jnp.int32)
 
 
 def _episode(env, policy, params, num_steps: int, trajectory: bool, key):
@@ -94,8 +101,8 @@ def _episode(env, policy, params, num_steps: int, trajectory: bool, key):
             behavior_reward=rec.behavior_reward + hr["behavior"],
             throttle_reward=rec.throttle_reward + hr["throttle"],
             steering_reward=rec.steering_reward + hr["steering"],
-            min_ttc=jnp.minimum(rec.min_ttc, info["min_ttc"]),
-            jerk_sum=rec.jerk_sum + jnp.hypot(info["jerk_long"], info["jerk_lat"]),
+            min_ttc=jnp.minimum(rec.min_ttc, info.min_ttc),
+            jerk_sum=rec.jerk_sum + jnp.hypot(info.jerk_long, info.jerk_lat),
             proactive_steps=rec.proactive_steps + (out.option == 1).astype(jnp.int32),
             start_lane=rec.start_lane,
             blocked_lane=rec.blocked_lane,
@@ -113,6 +120,12 @@ def _episode(env, policy, params, num_steps: int, trajectory: bool, key):
     carry = (obs, state, pstate, rec, jnp.array(False))
     (_, _, _, rec, _), trace = jax.lax.scan(body, carry, jnp.arange(num_steps))
     return rec, trace
+
+
+def episode_batch(env, policy, params, keys, num_steps: int) -> EpisodeRecord:
+    """The records (E,) of one greedy episode per key (E, 2) of at most `num_steps` steps;
+    pure (jit and vmap it as needed: training's validation vmaps it over seeds)."""
+    return jax.vmap(lambda k: _episode(env, policy, params, num_steps, False, k)[0])(keys)
 
 
 @eqx.filter_jit

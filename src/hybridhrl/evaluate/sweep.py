@@ -15,6 +15,7 @@ import argparse
 import json
 import sys
 
+from hybridhrl.agents.rule import thresholds_dict, tuned_thresholds
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate import tune as tuning
@@ -51,8 +52,8 @@ def density_sweep(scenario: str, densities, *, retune: bool = False,
             th, tm, _ = tuning.tune(name, params, episodes=tune_episodes, seed=tune_seed)
             row["tuning_metrics"] = tm
         else:
-            th = tuning.load_preset(name)
-        row["thresholds"] = tuning.thresholds_dict(th)
+            th = tuned_thresholds(name)
+        row["thresholds"] = thresholds_dict(th)
         row["metrics"] = tuning.evaluate_thresholds(env, params, keys, th)
         rows.append(row)
     return rows

@@ -70,17 +70,6 @@ def format_table(rows, title: str | None = None) -> str:
     return "\n".join(out)
 
 
-def format_markdown(rows, title: str | None = None) -> str:
-    """The same table as GitHub Markdown."""
-    header = ["", "Behavior Reward", "Throttle Reward", "Steering Reward", "Step",
-              "Collision", "Out of Road", "Timeout", "Success"]
-    out = [] if title is None else [f"**{title}**", ""]
-    out.append("| " + " | ".join(header) + " |")
-    out.append("|" + "---|" * len(header))
-    out += ["| " + " | ".join(r) + " |" for r in table_rows(rows)]
-    return "\n".join(out)
-
-
 def with_paper(scenario: str, rows, labels=None) -> list:
     """`rows` followed by the paper's rows for `scenario` (labelled 'paper: ...')."""
     paper = PAPER[scenario]

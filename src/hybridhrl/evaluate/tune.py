@@ -16,12 +16,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import itertools
-import json
 import sys
-from pathlib import Path
 
-from hybridhrl._io import CONFIG_DIR, atomic_write_json
-from hybridhrl.agents.rule import RulePolicy, RuleThresholds
+from hybridhrl._io import atomic_write_json
+from hybridhrl.agents.rule import RulePolicy, RuleThresholds, thresholds_dict
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.metrics import summarize
@@ -83,20 +81,6 @@ def tune(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES, seed: in
     return dataclasses.replace(base, **best_point), best_m, results
 
 
-def preset_path(scenario: str) -> Path:
-    return CONFIG_DIR / f"rule_{canonical_name(scenario)}.json"
-
-
-def thresholds_dict(th: RuleThresholds, scenario: str | None = None) -> dict:
-    """Threshold values by name; only `scenario`'s own (lt_* / gs_*) when it is given."""
-    prefix = "" if scenario is None else _PREFIX[canonical_name(scenario)]
-    return {f.name: float(getattr(th, f.name)) for f in dataclasses.fields(th)
-            if f.name.startswith(prefix)}
-
-
-_PREFIX = {"left_turn": "lt_", "go_straight": "gs_"}
-
-
 def write_preset(path, scenario: str, best: RuleThresholds, metrics: dict, *, episodes: int,
                  seed: int, density: float, command: str, grid: dict) -> None:
     """Write the tuned thresholds and their provenance as JSON (atomically)."""
@@ -111,19 +95,6 @@ def write_preset(path, scenario: str, best: RuleThresholds, metrics: dict, *, ep
         "command": command,
     }
     atomic_write_json(path, doc)
-
-
-def load_preset(scenario: str, path=None) -> RuleThresholds:
-    """Thresholds from the preset file (the code defaults when the file is absent); only the
-    scenario's own thresholds are read, the others keep their defaults."""
-    path = preset_path(scenario) if path is None else Path(path)
-    if not path.exists():
-        return RuleThresholds()
-    with open(path) as f:
-        doc = json.load(f)
-    fields = set(thresholds_dict(RuleThresholds(), scenario))
-    values = {k: float(v) for k, v in doc.get("thresholds", {}).items() if k in fields}
-    return RuleThresholds(**values)
 
 
 def main(argv=None) -> int:

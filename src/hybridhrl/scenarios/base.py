@@ -11,7 +11,7 @@ import jax.numpy as jnp
 from hybridhrl._checks import check_choice, check_range
 from hybridhrl.sim import idm
 from hybridhrl.sim.bicycle import EgoParams, EgoState
-from hybridhrl.sim.layout import Layout
+from hybridhrl.sim.layout import Layout, make_layout
 from hybridhrl.sim.vehicles import Vehicles
 
 NUM_TARGETS = 3
@@ -88,6 +88,11 @@ class Scenario(Protocol):
     def lane_deviation(self, layout: Layout, ego: EgoState, task: Task): ...
 
     def conflict_gaps(self, layout: Layout, ego: EgoState, veh: Vehicles, idx): ...
+
+
+def layout_of(params) -> Layout:
+    """The intersection geometry of an `EnvParams` (cheap; recomputed inside each call)."""
+    return make_layout(params.lane_width, params.arm_length, params.stop_line_gap)
 
 
 def spaced_chain(key, num: int, front_s, scene: SceneParams):

@@ -273,11 +273,6 @@ def route_table(layout: Layout, rid: int, num_points: int = 200):
     return x, y, heading, s
 
 
-def lane_centre_offset(layout: Layout, lane_index):
-    """Offset of incoming lane `lane_index` (0 inner, 1 outer) from the road centre line [m]."""
-    return (jnp.asarray(lane_index) + 0.5) * layout.lane_width
-
-
 def on_drivable_surface(layout: Layout, px, py):
     """True where points lie on the road surface (the two crossing roads, up to the arm ends).
 

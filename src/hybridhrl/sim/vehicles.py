@@ -28,16 +28,6 @@ class Vehicles(eqx.Module):
     entry_gap: jnp.ndarray  # spacing this slot needs behind the last car to re-enter [m]
 
 
-def empty_vehicles(num: int) -> Vehicles:
-    """`num` invalid slots."""
-    z = jnp.zeros(num, jnp.float32)
-    f = jnp.zeros(num, bool)
-    return Vehicles(
-        route=jnp.zeros(num, jnp.int32), s=z, speed=z, accel=z, desired_speed=z + 10.0,
-        length=z + 4.5, width=z + 1.8, valid=f, held=f, recycle=f, entry_gap=z + 20.0,
-    )
-
-
 def vehicle_poses(layout: Layout, veh: Vehicles):
     """World pose (x, y, heading) of each slot, each shape (..., max_vehicles)."""
     return pose_on_route(layout.routes, veh.route, veh.s)

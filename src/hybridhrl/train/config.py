@@ -17,12 +17,10 @@ from typing import Any
 
 from hybridhrl._checks import check_choice, check_range
 from hybridhrl._io import CONFIG_DIR
+from hybridhrl.agents.names import AGENT_ARCHITECTURE, AGENTS, HEURISTIC_AGENTS
 from hybridhrl.env.params import OBSERVATION_MODES
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 
-AGENTS = ("hybrid2", "hybrid3", "ddqn", "hybrid2-noheur")
-ARCHITECTURE = {"hybrid2": "hybrid2", "hybrid3": "hybrid3", "ddqn": "ddqn",
-                "hybrid2-noheur": "hybrid2"}
 EXPLORATION_READINGS = ("paper_box", "paper_text")
 PRESETS = ("smoke", "quick", "paper", "paper-conflict", "paper-ensemble")
 
@@ -120,24 +118,9 @@ class TrainConfig:
       warmup_steps: iterations before the first update.
       updates_per_step: gradient updates per iteration.
       learning_rate: Adam step size.
-      lr_end_factor: the step size decays linearly to learning_rate * lr_end_factor over the
-        run's updates (1: constant).
       gamma: discount per step.
       huber_delta: Huber loss threshold.
-      target_period: updates between hard copies into the target networks (target_tau = 0).
-      target_tau: > 0: soft (Polyak) target updates, target += tau * (online - target) after
-        every update, instead of the hard copies.
-      policy_ema: > 0: keep an exponential moving average of the online networks,
-        avg += policy_ema * (online - avg) after every update, and evaluate, select
-        (select_best) and ship that average instead of the online networks; acting during
-        training stays with the online networks (weight averaging, Polyak & Juditsky 1992;
-        Nikishin et al. 2018 for deep RL). 0: off, the online networks are the policy.
-      demo_margin_weight: > 0: add the DQfD large-margin loss (Hester et al. 2018) on the
-        transitions whose decision came from the rule (the heuristic exploration), with this
-        weight, to every layer: unvisited actions stop looking better than the rule's. 0 is
-        the paper's plain Double DQN.
-      demo_margin: the margin of that loss (in scaled reward units).
-      grad_clip: > 0: clip the gradient to this global norm before Adam (0: no clipping).
+      target_period: updates between hard copies into the target networks.
       option_hold: N, steps a behavior option is held (N-step option return, eq. 4).
       stopping_rule: two-layer agents: under the conservative option (WAIT / FOLLOW) the
         learned throttle is capped by that option's controller, so WAIT holds at the stop line
@@ -145,14 +128,9 @@ class TrainConfig:
         On by default: without it the throttle layer, not the behavior layer, ends up deciding
         when to go (left turn, paper preset, 3 seeds: 62.9 +- 5.4 % success without,
         77.8 +- 0.8 % with).
-      commit_rule: hybrid agents, left turn: once WAIT can reach no stopping point and until
-        the ego has cleared the far oncoming lane, the learned speed is at least GO's (see
-        `agents.hybrid.decision_action`): a committed turn does not crawl or stand in the
-        oncoming lanes. Off by default: measured no better (left turn, quick, 3 seeds,
-        before the option replay: 74.5 +- 8.1 % success vs 77.8 +- 0.8 % without).
       ensemble_size: K > 1: the final evaluation also evaluates every group of K consecutive
         seeds as one policy that acts on the mean of its members' Q-values
-        (`agents.hybrid.ensemble_networks`; eval_ensemble{g}.json, summary.json
+        (`agents.learned.ensemble_networks`; eval_ensemble{g}.json, summary.json
         `final_eval_ensemble`); num_seeds must be a multiple of K. Such a policy costs K
         seeds' training. 1: off.
       snapshot_ensemble: K > 1 (with select_best): keep each seed's K best validation
@@ -167,8 +145,7 @@ class TrainConfig:
         (validation, `eval_seed`, disjoint from the test cases) success over the periodic
         evaluations, instead of the last one (needs eval_every > 0).
       env_overrides: flat EnvParams overrides, e.g. {"density": 30}.
-      observation: 'paper' (the paper's 24 features), 'extended' (adds relative positions,
-        steering angle and lane-centre deviation), 'conflict' (adds each target's and the
+      observation: 'paper' (the paper's 24 features), 'conflict' (adds each target's and the
         ego's distance to where their paths meet) or 'conflict_time' (adds to 'conflict' each
         target's time to reach that point; hybridhrl.env.observation).
       reward_scale: factor on every reward before learning (Q-values stay O(10)); the logged
@@ -188,18 +165,11 @@ class TrainConfig:
     warmup_steps: int = 50
     updates_per_step: int = 1
     learning_rate: float = 1e-3
-    lr_end_factor: float = 1.0
     gamma: float = 0.98
     huber_delta: float = 1.0
     target_period: int = 250
-    target_tau: float = 0.0
-    policy_ema: float = 0.0
-    grad_clip: float = 0.0
-    demo_margin_weight: float = 0.0
-    demo_margin: float = 0.8
     option_hold: int = 1
     stopping_rule: bool = True
-    commit_rule: bool = False
     ensemble_size: int = 1
     snapshot_ensemble: int = 1
     eval_every: int = 0
@@ -233,7 +203,7 @@ class TrainConfig:
         if self.num_seeds % self.ensemble_size:
             raise ValueError(f"{o}.ensemble_size = {self.ensemble_size} must divide num_seeds "
                              f"= {self.num_seeds} (the seeds are grouped into ensembles)")
-        for name in ("stopping_rule", "commit_rule", "select_best"):
+        for name in ("stopping_rule", "select_best"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{o}.{name} = {getattr(self, name)!r} must be true or false")
         if self.snapshot_ensemble > 1 and not (self.select_best and self.eval_every > 0):
@@ -246,12 +216,6 @@ class TrainConfig:
         check_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
         check_range(o, "gamma", self.gamma, 0.0, 1.0)
         check_range(o, "huber_delta", self.huber_delta, 0.0, low_open=True)
-        check_range(o, "target_tau", self.target_tau, 0.0, 1.0)
-        check_range(o, "policy_ema", self.policy_ema, 0.0, 1.0)
-        check_range(o, "lr_end_factor", self.lr_end_factor, 0.0, 1.0)
-        check_range(o, "grad_clip", self.grad_clip, 0.0)
-        check_range(o, "demo_margin_weight", self.demo_margin_weight, 0.0)
-        check_range(o, "demo_margin", self.demo_margin, 0.0)
         check_choice(o, "observation", self.observation, OBSERVATION_MODES)
         check_range(o, "reward_scale", self.reward_scale, 0.0, low_open=True)
         if isinstance(self.network, dict):
@@ -267,12 +231,12 @@ class TrainConfig:
     @property
     def architecture(self) -> str:
         """'hybrid2', 'hybrid3' or 'ddqn'."""
-        return ARCHITECTURE[self.agent]
+        return AGENT_ARCHITECTURE[self.agent]
 
     @property
     def heuristic(self) -> bool:
         """Whether the agent uses the adjusted heuristic exploration (else epsilon-greedy)."""
-        return self.agent in ("hybrid2", "hybrid3")
+        return self.agent in HEURISTIC_AGENTS
 
     @property
     def num_chunks(self) -> int:
@@ -303,8 +267,30 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
+# Options that measured no gain and were removed (docs/experiments.md), with the value that
+# made them inert: a config written by an older version with these values still loads.
+REMOVED_OPTIONS = {"lr_end_factor": 1.0, "target_tau": 0.0, "policy_ema": 0.0, "grad_clip": 0.0,
+                   "demo_margin_weight": 0.0, "commit_rule": False}
+REMOVED_IF_INERT = {"demo_margin": "demo_margin_weight"}  # inert whenever that one is
+
+
+def _drop_removed(d: dict) -> dict:
+    """`d` without the removed options at their inert values; ValueError for an active one."""
+    out = dict(d)
+    for name, inert in REMOVED_OPTIONS.items():
+        if name in out:
+            if out[name] != inert:
+                raise ValueError(f"TrainConfig.{name} = {out[name]!r} was removed (it measured "
+                                 f"no gain; see docs/experiments.md); only {inert!r} is read")
+            del out[name]
+    for name in REMOVED_IF_INERT:
+        out.pop(name, None)
+    return out
+
+
 def from_dict(d: dict) -> TrainConfig:
     """Build a config from a (possibly partial, nested) dict; unknown keys are refused."""
+    d = _drop_removed(d)
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = sorted(set(d) - fields)
     if unknown:

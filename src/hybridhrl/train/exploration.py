@@ -31,6 +31,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from hybridhrl.agents.spec import epsilon_greedy
+
+__all__ = ["epsilon_greedy"]  # re-exported: the exploration schedule's companion
+
 
 class ExploreState(eqx.Module):
     epsilon: jnp.ndarray  # float32 scalar
@@ -106,10 +110,3 @@ def linear_epsilon(step, start, end, decay_steps):
     """Epsilon-greedy schedule: linear from `start` to `end` over `decay_steps`, then flat."""
     frac = jnp.clip(step / decay_steps, 0.0, 1.0)
     return start + frac * (end - start)
-
-
-def epsilon_greedy(key, greedy_index, num_actions: int, epsilon):
-    """greedy_index, or a uniform random action with probability epsilon (int32)."""
-    k_coin, k_act = jax.random.split(key)
-    rand = jax.random.randint(k_act, (), 0, num_actions)
-    return jnp.where(jax.random.uniform(k_coin) < epsilon, rand, greedy_index).astype(jnp.int32)

@@ -1,18 +1,15 @@
-"""Hybrid reward mechanism (paper Algorithm 3): events + active option -> one reward per layer.
+"""Rewards from a step's events and signals: the scalar default reward and the per-layer hybrid
+reward (paper Algorithm 3), and the outcome names both use.
 
-Options are indexed the same way in both scenarios (see `hybridhrl.agents.options`):
-  0 = the conservative option (WAIT in the left turn, FOLLOW in go straight),
-  1 = the proactive option (GO, LANE_CHANGE).
+Options are indexed alike in both scenarios (`hybridhrl.control.options`): 0 = the
+conservative option (WAIT in the left turn, FOLLOW in go straight), 1 = the proactive option
+(GO, LANE_CHANGE).
 
-Credit assignment (DESIGN.md §4), pinned down by tests/train/test_hybrid_reward.py:
+Credit assignment of the hybrid reward (DESIGN.md §4), pinned down by tests/env/test_rewards.py:
 
   event                           active option        layer penalized
-  collision                       proactive            behavior (and throttle, scaled by
-                                                       `proactive_collision_share`, 0 by
-                                                       default)
-  collision                       conservative         throttle (and behavior, scaled by
-                                                       `conservative_collision_share`, 0 by
-                                                       default)
+  collision                       proactive            behavior
+  collision                       conservative         throttle
   timeout                         conservative         behavior
   timeout                         proactive            throttle
   off-road, lane-centre deviation any                  steering
@@ -32,17 +29,44 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from hybridhrl.env.reward import step_penalties
+from hybridhrl.control.options import PROACTIVE
 
-CONSERVATIVE, PROACTIVE = 0, 1
+# How an episode ends, in precedence order (collision over off-road over success; the rest
+# is a timeout). The index of a name is its outcome code in evaluation records.
+OUTCOMES = ("success", "collision", "off_road", "timeout")
+SUCCESS, COLLISION, OFF_ROAD, TIMEOUT = range(4)
 LAYERS = ("behavior", "throttle", "steering")
 
 
+def step_penalties(info, w):
+    """Per-step shaping terms (all >= 0), each a scalar: time, jerk_long, jerk_lat, lane, unsafe."""
+    return {
+        "time": jnp.asarray(w.time_penalty, jnp.float32),
+        "jerk_long": w.jerk_penalty * (jnp.abs(info.jerk_long) > w.jerk_limit),
+        "jerk_lat": w.jerk_penalty * (jnp.abs(info.jerk_lat) > w.jerk_limit),
+        "lane": w.lane_deviation_penalty * info.lane_deviation,
+        "unsafe": w.unsafe_penalty * (info.min_ttc < w.unsafe_ttc),
+    }
+
+
+def default_reward(info, w):
+    """The scalar reward a flat agent sees: success bonus minus failure penalties minus all
+    shaping terms."""
+    shaping = sum(step_penalties(info, w).values())
+    terminal = (
+        w.success_reward * info.success
+        - w.collision_penalty * info.collision
+        - w.off_road_penalty * info.off_road
+        - w.timeout_penalty * info.timeout
+    )
+    return (terminal - shaping).astype(jnp.float32)
+
+
 def reward_terms(info, option, w):
-    """Every signed reward term with the layer it is credited to.
+    """Every signed reward term of the hybrid reward with the layer it is credited to.
 
     Args:
-      info: the env's step info (event flags and signals), scalars or arrays of shape (...).
+      info: the env's `StepInfo`, fields of shape (...).
       option: int option index (0 conservative, 1 proactive), shape (...).
       w: `RewardParams`.
 
@@ -52,31 +76,29 @@ def reward_terms(info, option, w):
     proactive = jnp.asarray(option) == PROACTIVE
     f = lambda flag: jnp.asarray(flag, jnp.float32)  # noqa: E731
     shaping = step_penalties(info, w)
-    collision = w.collision_penalty * f(info["collision"])
-    timeout = w.timeout_penalty * f(info["timeout"])
-    success = w.success_reward * f(info["success"])
+    collision = w.collision_penalty * f(info.collision)
+    timeout = w.timeout_penalty * f(info.timeout)
+    success = w.success_reward * f(info.success)
     zero = jnp.zeros_like(collision * f(proactive))
     return {
         "behavior": {
             "time": -shaping["time"] + zero,
             "success": success + zero,
-            "collision": jnp.where(proactive, -collision,
-                                   -w.conservative_collision_share * collision),
+            "collision": jnp.where(proactive, -collision, 0.0),
             "timeout": jnp.where(proactive, 0.0, -timeout),
             "unsafe": -shaping["unsafe"] + zero,
         },
         "throttle": {
             "time": -shaping["time"] + zero,
             "success": success + zero,
-            "collision": jnp.where(proactive, -w.proactive_collision_share * collision,
-                                   -collision),
+            "collision": jnp.where(proactive, 0.0, -collision),
             "timeout": jnp.where(proactive, -timeout, 0.0),
             "jerk": -shaping["jerk_long"] + zero,
         },
         "steering": {
             "time": -shaping["time"] + zero,
             "success": success + zero,
-            "off_road": -w.off_road_penalty * f(info["off_road"]) + zero,
+            "off_road": -w.off_road_penalty * f(info.off_road) + zero,
             "lane": -shaping["lane"] + zero,
             "jerk": -shaping["jerk_lat"] + zero,
         },

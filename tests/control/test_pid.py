@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from agent_scenes import base, no_cars, run_policy, with_ego, with_task
+from scenes import base, no_cars, run_policy, with_ego, with_task
 
-from hybridhrl.agents.pid import (
+from hybridhrl.control.pid import (
     ControllerParams,
     accel_to_throttle,
     speed_control,

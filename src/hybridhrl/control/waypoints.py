@@ -3,7 +3,7 @@
 A candidate waypoint is the option's reference-path point `lookahead` metres ahead, shifted
 sideways by a lateral offset (positive = left of the path), with a target speed that is the
 option's own speed profile times a factor (or an absolute speed, see `WaypointGrid`). The PID
-layer (`agents.pid.track_waypoint`) turns a waypoint into throttle/brake and steering.
+layer (`control.pid.track_waypoint`) turns a waypoint into throttle/brake and steering.
 Candidates are ordered offset-major: index k = i_offset * len(speed_levels) + i_speed.
 """
 
@@ -13,8 +13,8 @@ import dataclasses
 
 import jax.numpy as jnp
 
-from hybridhrl.agents import options
-from hybridhrl.agents.pid import ControllerParams, track_waypoint
+from hybridhrl.control import options
+from hybridhrl.control.pid import ControllerParams, track_waypoint
 
 SPEED_SCALE = 1.0  # [m/s] per metre when comparing waypoints (speed vs position distance)
 

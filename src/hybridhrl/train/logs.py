@@ -1,22 +1,46 @@
-"""Training curves as TensorBoard scalars (optional: `pip install 'hybridhrl[tensorboard]'`).
+"""Training curves: curves.csv, and the same rows as TensorBoard scalars (optional:
+`pip install 'hybridhrl[tensorboard]'`).
 
-One run folder per seed (`LOG_DIR/seed{s}`), so TensorBoard overlays the seeds; the x axis is
-the environment steps per seed. Tags: `train/<outcome or reward>`, `test/<metric>` (held-out
-evaluations), `loss/<layer>`, `explore/epsilon`. The rows are `curves.csv`'s
-(hybridhrl.train.driver.chunk_rows), so an old run can be exported after the fact:
+TensorBoard: one run folder per seed (`LOG_DIR/seed{s}`), so TensorBoard overlays the seeds;
+the x axis is the environment steps per seed. Tags: `train/<outcome or reward>`,
+`test/<metric>` (held-out evaluations), `loss/<layer>`, `explore/epsilon`. The rows are
+`curves.csv`'s (hybridhrl.train.driver.chunk_rows), so an old run can be exported after the fact:
 
-    python -m hybridhrl.train.tensorboard runs/lt          # -> runs/lt/tensorboard/seed*/
+    hybridhrl tensorboard runs/lt          # -> runs/lt/tensorboard/seed*/
     tensorboard --logdir runs/lt/tensorboard
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
+import csv
+import io
 from pathlib import Path
+
+from hybridhrl._io import atomic_write_text
 
 INSTALL_HINT = "pip install 'hybridhrl[tensorboard]' (tensorboardX)"
 _NOT_SCALARS = {"chunk", "seed", "steps", "env_steps", "wall_s"}
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """Write `rows` (dicts; the union of their keys, in first-seen order, is the header)
+    atomically as CSV."""
+    cols: list[str] = []
+    for r in rows:
+        cols += [k for k in r if k not in cols]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols)
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+
+
+def read_csv(path: Path) -> list[dict]:
+    """The rows of a CSV file as dicts of strings ([] when there is no file)."""
+    if not Path(path).is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
 
 
 class TensorBoardUnavailable(RuntimeError):
@@ -65,8 +89,6 @@ class TensorBoardLog:
 
 def export_run(run_dir, log_dir=None) -> Path:
     """Write `run_dir/curves.csv` as TensorBoard events (default `run_dir/tensorboard`)."""
-    from hybridhrl.train.driver import read_csv
-
     run_dir = Path(run_dir)
     curves = run_dir / "curves.csv"
     if not curves.is_file():
@@ -81,22 +103,3 @@ def export_run(run_dir, log_dir=None) -> Path:
     finally:
         log.close()
     return log_dir
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hybridhrl.train.tensorboard",
-                                description="export a training run's curves.csv to TensorBoard")
-    p.add_argument("run_dir", help="a `hybridhrl train --out` folder")
-    p.add_argument("--log-dir", default=None, help="default: RUN_DIR/tensorboard")
-    args = p.parse_args(argv)
-    try:
-        out = export_run(args.run_dir, args.log_dir)
-    except (FileNotFoundError, TensorBoardUnavailable, ValueError, KeyError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(f"wrote {out} (tensorboard --logdir {out})")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

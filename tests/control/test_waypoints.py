@@ -6,10 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from agent_scenes import base, no_cars, with_ego, with_task
+from scenes import base, no_cars, with_ego, with_task
 
-from hybridhrl.agents import options
-from hybridhrl.agents.waypoints import (
+from hybridhrl.control import options
+from hybridhrl.control.waypoints import (
     WaypointGrid,
     nearest_waypoint,
     num_waypoints,

@@ -5,14 +5,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 import pytest
 
+from hybridhrl.control.options import CONSERVATIVE, PROACTIVE
+from hybridhrl.env.events import StepInfo
 from hybridhrl.env.params import RewardParams
-from hybridhrl.train.hybrid_reward import (
-    CONSERVATIVE,
-    PROACTIVE,
-    hybrid_reward,
-    reward_terms,
-    trajectory_reward,
-)
+from hybridhrl.env.rewards import default_reward, hybrid_reward, reward_terms, trajectory_reward
 
 W = RewardParams(success_reward=100.0, collision_penalty=50.0, off_road_penalty=30.0,
                  timeout_penalty=20.0, time_penalty=0.2, jerk_limit=10.0, jerk_penalty=0.1,
@@ -22,9 +18,10 @@ T = 0.2  # the time penalty, charged to every layer every step
 
 def info(**kw):
     base = {"collision": False, "off_road": False, "timeout": False, "success": False,
-            "jerk_long": 0.0, "jerk_lat": 0.0, "lane_deviation": 0.0, "min_ttc": 10.0}
+            "stuck": False, "jerk_long": 0.0, "jerk_lat": 0.0, "lane_deviation": 0.0,
+            "min_ttc": 10.0, "speed": 0.0, "accel": 0.0, "steer": 0.0}
     base.update(kw)
-    return {k: jnp.asarray(v) for k, v in base.items()}
+    return StepInfo(**{k: jnp.asarray(v) for k, v in base.items()})
 
 
 def rewards(option, w=W, **kw):
@@ -100,32 +97,10 @@ def test_terms_sum_to_layer_rewards_and_batch():
     assert jnp.allclose(r["throttle"], jnp.array([-T - 50, -T, -T]))
 
 
-def _share_weights(**share):
-    return RewardParams(collision_penalty=50.0, time_penalty=0.2, unsafe_penalty=0.3, **share)
-
-
-@pytest.mark.parametrize("share", [0.0, 0.5, 1.0])
-def test_conservative_collision_share_also_charges_behavior(share):
-    w = _share_weights(conservative_collision_share=share)
-    # The action layer still pays in full; behavior pays the share on top.
-    assert rewards(CONSERVATIVE, w, collision=True) == approx(
-        {"behavior": -T - share * 50, "throttle": -T - 50, "steering": -T})
-    # A proactive collision is unchanged: behavior alone pays.
-    assert rewards(PROACTIVE, w, collision=True) == approx(
-        {"behavior": -T - 50, "throttle": -T, "steering": -T})
-
-
-@pytest.mark.parametrize("share", [0.0, 0.5, 1.0])
-def test_proactive_collision_share_also_charges_the_action_layer(share):
-    w = _share_weights(proactive_collision_share=share)
-    assert rewards(PROACTIVE, w, collision=True) == approx(
-        {"behavior": -T - 50, "throttle": -T - share * 50, "steering": -T})
-    # The trajectory layer takes the action-layer terms, so it pays the share too.
-    traj = float(trajectory_reward(info(collision=True), jnp.int32(PROACTIVE), w))
-    assert traj == pytest.approx(-T - share * 50, abs=1e-5)
-
-
-@pytest.mark.parametrize("name", ["conservative_collision_share", "proactive_collision_share"])
-def test_collision_share_out_of_range_is_refused(name):
-    with pytest.raises(ValueError, match=name):
-        RewardParams(**{name: 1.5})
+def test_default_reward_matches_its_terms():
+    w = W
+    i = info(collision=True, lane_deviation=2.0, jerk_long=12.0, min_ttc=1.0)
+    # -50 collision, -0.2 time, -0.1 jerk, -1.0 lane (0.5 per m), -0.3 unsafe
+    assert float(default_reward(i, w)) == pytest.approx(-50 - 0.2 - 0.1 - 1.0 - 0.3, abs=1e-5)
+    assert float(default_reward(info(success=True), w)) == pytest.approx(100 - 0.2, abs=1e-5)
+    assert float(default_reward(info(timeout=True), w)) == pytest.approx(-20 - 0.2, abs=1e-5)

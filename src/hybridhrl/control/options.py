@@ -5,8 +5,7 @@ Indices are shared by both scenarios: 0 = conservative, 1 = proactive.
   left turn:   WAIT (0)   follows the turn path but stops at the stop line (or, once past it,
                           before the first oncoming lane, while it can still stop there);
                GO (1)     follows the turn path at a cruise speed bounded by its curvature.
-               Once WAIT can reach no stopping point, the turn is `committed` until the ego
-               has cleared the far oncoming lane (both options then drive GO's profile).
+               Once WAIT can reach no stopping point, both options drive GO's profile.
   go straight: FOLLOW (0) keeps the ego's current lane behind its leader (IDM-like);
                LANE_CHANGE (1) merges into the lane next to the start lane (a pure-pursuit
                           merge towards its centre) and follows its leader there.
@@ -21,11 +20,12 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from hybridhrl.control.pid import ControllerParams, lookahead_distance, track_waypoint
 from hybridhrl.scenarios import go_straight as gs
 from hybridhrl.scenarios import left_turn as lt
-from hybridhrl.scenarios.base import canonical_name
+from hybridhrl.scenarios.base import canonical_name, layout_of
 from hybridhrl.sim import idm
-from hybridhrl.sim.layout import Layout, make_layout, pose_on_route, project_to_route
+from hybridhrl.sim.layout import Layout, pose_on_route, project_to_route
 from hybridhrl.sim.vehicles import vehicle_poses
 
 CONSERVATIVE = 0
@@ -52,10 +52,6 @@ MERGE_IDM = idm.IDMParams(max_accel=2.0, comfort_decel=3.0, max_decel=7.0, min_g
                           time_headway=0.2, delta=4.0)
 STOP_IDM = idm.IDMParams(max_accel=2.0, comfort_decel=2.5, max_decel=7.0, min_gap=STOP_GAP,
                          time_headway=0.5, delta=4.0)
-
-
-def layout_of(env_params) -> Layout:
-    return make_layout(env_params.lane_width, env_params.arm_length, env_params.stop_line_gap)
 
 
 def check_scenario(scenario_name: str) -> str:
@@ -120,16 +116,6 @@ def wait_speed(layout: Layout, ego, env_params):
     gap_first, _ = wait_stop_gap(layout, ego, env_params)
     v0 = go_speed(layout, ego, env_params)
     return _idm_target(ego.speed, v0, gap_first + STOP_GAP, 0.0, STOP_IDM)
-
-
-def turn_committed(layout: Layout, ego, env_params):
-    """True while the turn is committed: WAIT has no stopping point left that it can reach,
-    and the ego has not yet cleared the far oncoming lane (rear bumper beyond its conflict
-    point by half a lane width plus `lt.CLEARED_MARGIN`)."""
-    _, can_stop = wait_stop_gap(layout, ego, env_params)
-    s_rear = turn_s(layout, ego) - 0.5 * env_params.ego.length
-    cleared = s_rear > lt.ego_conflict_s(layout, 1) + 0.5 * layout.lane_width + lt.CLEARED_MARGIN
-    return ~can_stop & ~cleared
 
 
 # ---------------------------------------------------------------------------- go straight
@@ -202,13 +188,16 @@ def option_target_speed(scenario_name: str, option, env_state, env_params):
     return straight_speed(option, layout, env_state, env_params)
 
 
-def committed(scenario_name: str, env_state, env_params):
-    """True where the scenario's manoeuvre may no longer be abandoned: the left turn between
-    WAIT's last reachable stopping point and the far oncoming lane (`turn_committed`); never
-    in go straight (FOLLOW can always stay behind its leader)."""
-    if check_scenario(scenario_name) == "left_turn":
-        return turn_committed(layout_of(env_params), env_state.ego, env_params)
-    return jnp.zeros(jnp.shape(env_state.ego.x), bool)
+def option_action(scenario_name: str, option, env_state, env_params,
+                  ctrl: ControllerParams | None = None):
+    """Action (2,) of the controller executing `option`: pure pursuit on its reference path
+    at a speed-dependent look-ahead, speed loop on its speed profile."""
+    ctrl = ControllerParams() if ctrl is None else ctrl
+    ego = env_state.ego
+    ld = lookahead_distance(ego, ctrl)
+    x, y, _ = reference_path_point(scenario_name, option, env_state, env_params, ld)
+    v = option_target_speed(scenario_name, option, env_state, env_params)
+    return track_waypoint(ego, jnp.stack([x, y, v]), env_params.ego, ctrl, env_params.dt)
 
 
 def option_waypoint(scenario_name: str, option, env_state, env_params, lookahead):
@@ -223,7 +212,7 @@ __all__ = [
     "NUM_OPTIONS",
     "OPTION_NAMES",
     "PROACTIVE",
-    "committed",
+    "option_action",
     "option_target_speed",
     "option_waypoint",
     "reference_path_point",

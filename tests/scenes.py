@@ -78,8 +78,8 @@ def run_policy(env, params, state, policy, steps):
         ps_out = jax.tree_util.tree_map(keep, ps, ps2)
         rec = {"x": st2.ego.x, "y": st2.ego.y, "heading": st2.ego.heading,
                "speed": st2.ego.speed, "option": out.option, "alive": ~done,
-               "collision": info["collision"] & ~done, "off_road": info["off_road"] & ~done,
-               "success": info["success"] & ~done, "lane_dev": info["lane_deviation"]}
+               "collision": info.collision & ~done, "off_road": info.off_road & ~done,
+               "success": info.success & ~done, "lane_dev": info.lane_deviation}
         return (st_out, ps_out, done | term | trunc), rec
 
     ps = policy.init(jax.random.PRNGKey(2), None, state, params)

@@ -1,0 +1,9 @@
+"""Agent and architecture names (no JAX import: the command line's --help reads them)."""
+
+ARCHITECTURES = ("hybrid2", "hybrid3", "ddqn")
+# Training agent -> its architecture. 'hybrid2-noheur' is the two-layer agent trained without
+# the heuristic exploration (epsilon-greedy; the paper's ablation).
+AGENT_ARCHITECTURE = {"hybrid2": "hybrid2", "hybrid3": "hybrid3", "ddqn": "ddqn",
+                      "hybrid2-noheur": "hybrid2"}
+AGENTS = tuple(AGENT_ARCHITECTURE)
+HEURISTIC_AGENTS = ("hybrid2", "hybrid3")  # trained with the adjusted heuristic exploration

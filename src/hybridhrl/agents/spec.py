@@ -1,0 +1,156 @@
+"""What every learned architecture shares: its static `AgentSpec`, the per-step `Decision`,
+the option hold, and the `Architecture` interface each of `hybrid2`, `hybrid3` and `ddqn`
+implements (one module per architecture; `agents.learned` holds the registry).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, NamedTuple, Protocol
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from hybridhrl.agents.names import ARCHITECTURES
+from hybridhrl.control.options import NUM_OPTIONS
+from hybridhrl.control.waypoints import WaypointGrid, num_waypoints
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentSpec:
+    """Static description of a learned agent (fixes network shapes and the action decoding).
+
+    Attributes:
+      architecture: 'hybrid2', 'hybrid3' or 'ddqn'.
+      scenario: 'left_turn' or 'go_straight' (the options' controllers depend on it).
+      obs_size: length D of the observation vector.
+      hidden: hidden widths of every Q-network.
+      throttle_bins, steer_bins: evenly spaced control values in [-1, 1] (two-layer, DDQN).
+      grid: the three-layer waypoint grid.
+      option_hold: N, steps a behavior option is held (N-step option return, paper eq. 4).
+      stopping_rule: two-layer only: under the conservative option the learned throttle is
+        capped by that option's controller, so WAIT holds at its stopping point.
+    """
+
+    architecture: str
+    scenario: str
+    obs_size: int
+    hidden: tuple = (128, 128)
+    throttle_bins: int = 9
+    steer_bins: int = 9
+    grid: WaypointGrid = WaypointGrid()
+    option_hold: int = 1
+    stopping_rule: bool = False
+
+    def __post_init__(self):
+        if self.architecture not in ARCHITECTURES:
+            raise ValueError(f"AgentSpec.architecture = {self.architecture!r}; choose one of "
+                             f"{list(ARCHITECTURES)}")
+
+    @property
+    def num_waypoints(self) -> int:
+        return num_waypoints(self.grid)
+
+    @property
+    def num_joint(self) -> int:
+        return self.throttle_bins * self.steer_bins
+
+
+class Decision(eqx.Module):
+    """Discrete choices of one step (int32 scalars; 0 where a layer does not exist)."""
+
+    option: Any  # int32 behavior option; -1 (NO_OPTION) for the flat DDQN
+    throttle: Any  # int32 throttle bin (two-layer, DDQN)
+    steer: Any  # int32 steering bin (two-layer, DDQN)
+    waypoint: Any  # int32 waypoint index (three-layer)
+
+
+def i32(x):
+    return jnp.asarray(x, jnp.int32)
+
+
+def hold_option(spec: AgentSpec, held, left, fresh):
+    """Apply the N-step option hold: (option to use, steps left after this step, new?)."""
+    new = left <= 0
+    option = jnp.where(new, fresh, held)
+    left = jnp.where(new, spec.option_hold, left) - 1
+    return i32(option), i32(left), new
+
+
+def epsilon_greedy(key, greedy_index, num_actions: int, epsilon):
+    """greedy_index, or a uniform random action with probability epsilon (int32)."""
+    k_coin, k_act = jax.random.split(key)
+    rand = jax.random.randint(k_act, (), 0, num_actions)
+    return jnp.where(jax.random.uniform(k_coin) < epsilon, rand, greedy_index).astype(jnp.int32)
+
+
+def greedy_option(nets, obs):
+    """The behavior layer's greedy option (int32)."""
+    return i32(jnp.argmax(nets.behavior(obs)))
+
+
+def option_epsilon_decision(arch, spec: AgentSpec, nets, obs, held, left, keys, epsilon):
+    """Epsilon-greedy choice of an architecture with options: the option (with probability
+    epsilon a random one, `keys[0]`), held for N steps, then its lower layers, each
+    epsilon-greedy (`arch.epsilon_low` with `keys[1:]`). Returns (Decision, held, left, new)."""
+    fresh = epsilon_greedy(keys[0], greedy_option(nets, obs), NUM_OPTIONS, epsilon)
+    option, left, new = hold_option(spec, held, left, fresh)
+    d = arch.epsilon_low(spec, arch.greedy(spec, nets, obs, option), keys[1:], epsilon)
+    return d, option, left, new
+
+
+class ExplorationNoise(NamedTuple):
+    """Standard deviations of the noise on the rule's lower-layer choice (heuristic
+    exploration): continuous controls (units of [-1, 1]) and waypoint position [m] / speed
+    [m/s]."""
+
+    action: float
+    waypoint_lateral: float
+    waypoint_speed: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Layer:
+    """One lower-layer Q-network as the learner sees it.
+
+    Attributes:
+      loss: name of its loss in the training metrics ('loss_t', ...).
+      net: attribute of the networks pytree holding it.
+      reward: attribute of the transition holding its reward.
+      choice: (spec, transition) -> the action index it took, shape (...).
+      conditioned: whether it reads the behavior option (Q(s, b)) or not (Q(s)).
+    """
+
+    loss: str
+    net: str
+    reward: str
+    choice: Callable
+    conditioned: bool = True
+
+
+class Architecture(Protocol):
+    """A learned architecture: networks, greedy and exploratory choices, action decoding."""
+
+    name: str
+    has_options: bool  # a behavior layer Q^b(s) picks options (trained on option returns)
+    layers: tuple[Layer, ...]  # the lower layers, in loss order
+
+    def init_networks(self, key, spec: AgentSpec): ...
+
+    def greedy(self, spec: AgentSpec, nets, obs, option) -> Decision: ...
+
+    def action(self, spec: AgentSpec, d: Decision, env_state, env_params, ctrl): ...
+
+    def output_waypoint(self, d: Decision): ...
+
+    def rule_decision(self, spec: AgentSpec, option, env_state, env_params, ctrl, key, noisy,
+                      noise: ExplorationNoise) -> Decision: ...
+
+    def epsilon_low(self, spec: AgentSpec, d: Decision, keys, epsilon) -> Decision: ...
+
+    def epsilon_decision(self, spec: AgentSpec, nets, obs, held, left, keys, epsilon):
+        """Epsilon-greedy decision (the baselines' exploration), keys (3, 2): (Decision,
+        held option, steps left, new option?)."""
+        ...

@@ -1,0 +1,169 @@
+"""Learned agents behind the Policy interface: greedy decisions, actions, option hold."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hybridhrl.agents.hybrid2 import ARCHITECTURE as TWO_LAYER
+from hybridhrl.agents.hybrid2 import HybridNets2
+from hybridhrl.agents.hybrid3 import HybridNets3
+from hybridhrl.agents.learned import (
+    LearnedPolicy,
+    architecture,
+    ensemble_networks,
+    init_networks,
+    spec_from_config,
+)
+from hybridhrl.agents.networks import bin_values
+from hybridhrl.agents.spec import AgentSpec, Decision, greedy_option, hold_option
+from hybridhrl.env import IntersectionEnv
+
+
+@pytest.fixture(scope="module")
+def scene():
+    env = IntersectionEnv("left_turn")
+    params = env.default_params
+    obs, state = env.reset(jax.random.PRNGKey(0), params)
+    return env, params, obs, state
+
+
+def spec(arch, **kw):
+    return AgentSpec(architecture=arch, scenario="left_turn", obs_size=24, hidden=(16,), **kw)
+
+
+def test_network_kinds():
+    k = jax.random.PRNGKey(0)
+    assert isinstance(init_networks(k, spec("hybrid2")), HybridNets2)
+    n3 = init_networks(k, spec("hybrid3"))
+    assert isinstance(n3, HybridNets3)
+    assert n3.trajectory(jnp.zeros(24), 0).shape == (spec("hybrid3").num_waypoints,)
+    nd = init_networks(k, spec("ddqn", throttle_bins=5, steer_bins=7))
+    assert nd.q(jnp.zeros(24)).shape == (35,)
+    with pytest.raises(ValueError, match="architecture"):
+        spec("ppo")
+
+
+@pytest.mark.parametrize("arch", ["hybrid2", "hybrid3", "ddqn"])
+def test_policy_act_is_greedy_and_in_range(scene, arch):
+    env, params, obs, state = scene
+    s = spec(arch)
+    nets = init_networks(jax.random.PRNGKey(3), s)
+    pol = LearnedPolicy(nets=nets, spec=s)
+    ps = pol.init(jax.random.PRNGKey(0), obs, state, params)
+    act = eqx.filter_jit(LearnedPolicy.act)
+    out, ps2 = act(pol, jax.random.PRNGKey(1), ps, obs, state, params)
+    assert out.action.shape == (2,)
+    assert bool(jnp.all(jnp.abs(out.action) <= 1.0))
+    if arch == "ddqn":
+        assert int(out.option) == -1
+        j = int(jnp.argmax(nets.q(obs)))
+        assert float(out.action[0]) == float(bin_values(9)[j // 9])
+        assert float(out.action[1]) == float(bin_values(9)[j % 9])
+    else:
+        assert int(out.option) == int(jnp.argmax(nets.behavior(obs)))
+    if arch == "hybrid2":
+        b = out.option
+        assert float(out.action[0]) == float(bin_values(9)[jnp.argmax(nets.throttle(obs, b))])
+        assert float(out.action[1]) == float(bin_values(9)[jnp.argmax(nets.steer(obs, b))])
+    if arch == "hybrid3":
+        assert int(out.waypoint) == int(jnp.argmax(nets.trajectory(obs, out.option)))
+    # Deterministic: the key does not matter for a greedy policy.
+    out2, _ = act(pol, jax.random.PRNGKey(9), ps, obs, state, params)
+    assert jnp.array_equal(out.action, out2.action)
+
+
+def test_option_hold():
+    s = spec("hybrid2", option_hold=3)
+    held, left = jnp.int32(0), jnp.int32(0)
+    seen = []
+    for fresh in [1, 0, 0, 0, 1, 1]:
+        opt, left, new = hold_option(s, held, left, jnp.int32(fresh))
+        held = opt
+        seen.append((int(opt), bool(new)))
+    assert seen == [(1, True), (1, False), (1, False), (0, True), (0, False), (0, False)]
+
+
+def test_harness_rollout_replays_step_by_step(scene):
+    """The evaluation rollout of a learned policy equals a plain Python loop over env.step
+    with the same keys (its documented key scheme)."""
+    from hybridhrl.evaluate import rollout
+
+    env, params, _, _ = scene
+    s = spec("hybrid2")
+    pol = LearnedPolicy(nets=init_networks(jax.random.PRNGKey(4), s), spec=s)
+    keys = rollout.case_keys(episodes=2)
+    rec, trace = rollout.rollout(env, pol, params, keys, trajectory=True)
+    step, act = jax.jit(env.step), eqx.filter_jit(pol.act)
+    for i in range(2):
+        k_reset, k_init, k_run = jax.random.split(keys[i], 3)
+        obs, state = env.reset(k_reset, params)
+        ps = pol.init(k_init, obs, state, params)
+        xs, steps = [], 0
+        for t in range(int(params.max_steps)):
+            k_act, k_step = jax.random.split(jax.random.fold_in(k_run, t))
+            out, ps = act(k_act, ps, obs, state, params)
+            obs, state, _, term, trunc, info = step(k_step, state, out.action, params)
+            xs.append(float(state.ego.x))
+            steps += 1
+            if bool(term | trunc):
+                break
+        assert int(rec.steps[i]) == steps
+        np.testing.assert_allclose(np.asarray(trace.x[i, :steps]), xs, rtol=0, atol=1e-5)
+        expected = [o for o in rollout.OUTCOMES if bool(getattr(info, o))] or ["timeout"]
+        assert rollout.OUTCOMES[int(rec.outcome[i])] == expected[0]
+
+
+def test_stopping_rule_caps_the_throttle_under_wait_only(scene):
+    from hybridhrl.control.pid import ControllerParams
+    from hybridhrl.control.options import option_action
+
+    env, params, obs, state = scene
+    ctrl = ControllerParams()
+    # The ego at 8 m/s on its approach: WAIT's controller does not accelerate.
+    fast = eqx.tree_at(lambda s: s.ego.speed, state, jnp.float32(8.0))
+    cap = float(option_action("left_turn", 0, fast, params, ctrl)[0])
+    full = jnp.int32(8)  # the largest throttle bin (+1)
+    on, off = spec("hybrid2", stopping_rule=True), spec("hybrid2")
+    for option, capped in ((0, True), (1, False)):
+        d = Decision(option=jnp.int32(option), throttle=full, steer=jnp.int32(4),
+                     waypoint=jnp.int32(0))
+        a_on = TWO_LAYER.action(on, d, fast, params, ctrl)
+        a_off = TWO_LAYER.action(off, d, fast, params, ctrl)
+        assert float(a_off[0]) == 1.0
+        assert float(a_on[0]) == pytest.approx(min(1.0, cap) if capped else 1.0)
+        assert float(a_on[1]) == float(a_off[1])  # steering untouched
+    assert cap < 1.0  # WAIT at speed does not accelerate
+    # A braking bin is never raised by the cap.
+    d = Decision(option=jnp.int32(0), throttle=jnp.int32(0), steer=jnp.int32(4),
+                 waypoint=jnp.int32(0))
+    assert float(TWO_LAYER.action(on, d, fast, params, ctrl)[0]) == -1.0
+
+
+def test_ensemble_of_copies_decides_like_the_member():
+    spec = AgentSpec("hybrid2", "left_turn", 24, hidden=(16,))
+    one = init_networks(jax.random.PRNGKey(0), spec)
+    copies = jax.tree_util.tree_map(lambda x: jnp.stack([x] * 3) if eqx.is_array(x) else x, one)
+    ens = ensemble_networks(copies)
+    for obs in jax.random.normal(jax.random.PRNGKey(1), (8, 24)):
+        b = greedy_option(one, obs)
+        assert b == greedy_option(ens, obs)
+        arch = architecture(spec)
+        d1, d2 = arch.greedy(spec, one, obs, b), arch.greedy(spec, ens, obs, b)
+        assert (d1.throttle, d1.steer) == (d2.throttle, d2.steer)
+
+
+def test_spec_from_a_training_config_matches_the_trainer():
+    from hybridhrl.train.config import load_preset
+
+    cfg = load_preset("smoke", scenario="go_straight", agent="hybrid3",
+                      observation="conflict", option_hold=3)
+    s = spec_from_config(cfg.to_dict())
+    assert (s.architecture, s.scenario, s.obs_size, s.hidden, s.option_hold) == (
+        "hybrid3", "go_straight", 30, (32, 32), 3)
+    assert s.grid.lookahead == cfg.network.lookahead and s.stopping_rule
+    assert spec_from_config(load_preset("smoke", agent="hybrid2-noheur").to_dict()
+                            ).architecture == "hybrid2"
