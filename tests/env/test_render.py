@@ -148,16 +148,23 @@ def test_mp4_needs_imageio_ffmpeg(tmp_path, scene):
 
 
 def test_rollout_frames_runs_an_episode():
+    from hybridhrl.agents.base import make_output
+
     env, params, _ = _reset("left_turn")
-    calls = []
 
-    def brake(obs, state, key):
-        calls.append(1)
-        return jnp.array([-1.0, 0.0])
+    class Brake:
+        """A Policy that brakes and counts its steps in its state."""
 
+        def init(self, key, obs, state, params):
+            return jnp.int32(0)
+
+        def act(self, key, count, obs, state, params):
+            return make_output(jnp.array([-1.0, 0.0])), count + 1
+
+    brake = Brake()
     frames, outcome = render.rollout_frames(env, params, jax.random.PRNGKey(0), brake, 4,
                                             return_outcome=True)
-    assert len(frames) == 5 and len(calls) == 4
+    assert len(frames) == 5
     assert outcome == "running"
     assert all(f.shape == (640, 640, 3) and f.dtype == np.uint8 for f in frames)
     # An episode that ends stops early: a step limit of 2 makes step 2 a timeout.

@@ -11,7 +11,7 @@ from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.rollout import TIMEOUT, case_keys, rollout
 from hybridhrl.evaluate.seeds import EVAL_SEED, RESERVED_SEEDS, TRAIN_SEED_OFFSET, train_seed
-from hybridhrl.train.hybrid_reward import hybrid_reward
+from hybridhrl.env.rewards import hybrid_reward
 
 STEPS = 60
 

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from hybridhrl.agents.rule import RuleThresholds
+from hybridhrl.agents.rule import RuleThresholds, tuned_preset_path, tuned_thresholds
 from hybridhrl.evaluate import tune
 from hybridhrl.evaluate.seeds import EVAL_SEED, TUNE_SEED
 
@@ -27,14 +27,14 @@ def test_preset_round_trip(tmp_path):
     assert doc["scenario"] == "left_turn" and doc["command"].startswith("python -m")
     # Only the scenario's own thresholds are stored; the others keep the code defaults.
     assert doc["thresholds"] == {"lt_time_gap": 1.7}
-    assert tune.load_preset("left_turn", path) == RuleThresholds(lt_time_gap=1.7)
+    assert tuned_thresholds("left_turn", path) == RuleThresholds(lt_time_gap=1.7)
 
 
 @pytest.mark.parametrize("scenario", ["left_turn", "go_straight"])
 def test_shipped_presets_match_the_code_defaults(scenario):
     """The tuned thresholds ship with the package (hybridhrl/configs, with their command) and
     as code defaults."""
-    path = tune.preset_path(scenario)
+    path = tuned_preset_path(scenario)
     assert path.is_file() and path.parent.parent.name == "hybridhrl"
     doc = json.loads(path.read_text())
     assert doc["tuning"]["seed"] == TUNE_SEED != EVAL_SEED

@@ -25,16 +25,10 @@ def test_bad_values_name_the_field():
         TrainConfig(exploration={"reading": "paper_maybe"})
     with pytest.raises(ValueError, match="ExplorationConfig.eta"):
         TrainConfig(exploration={"eta": 1.5})
-    with pytest.raises(ValueError, match="TrainConfig.target_tau"):
-        TrainConfig(target_tau=1.5)
     with pytest.raises(ValueError, match="TrainConfig.stopping_rule"):
         TrainConfig(stopping_rule="yes")
-    with pytest.raises(ValueError, match="TrainConfig.commit_rule"):
-        TrainConfig(commit_rule=1)
-    with pytest.raises(ValueError, match="TrainConfig.lr_end_factor"):
-        TrainConfig(lr_end_factor=2.0)
-    with pytest.raises(ValueError, match="TrainConfig.grad_clip"):
-        TrainConfig(grad_clip=-1.0)
+    with pytest.raises(ValueError, match="TrainConfig.learning_rate = 'abc' must be a number"):
+        TrainConfig(learning_rate="abc")
     with pytest.raises(ValueError, match="no field 'lr'"):
         from_dict({"lr": 0.1})
     with pytest.raises(ValueError, match="preset"):
@@ -114,3 +108,15 @@ def test_paper_ensemble_is_paper_conflict_timed_with_four_snapshots():
         assert b.replace(snapshot_ensemble=1, observation="conflict",
                          eval_every=a.eval_every) == a
         assert b.num_evaluations == b.total_steps // (b.chunk_steps * 2) >= 4
+
+
+def test_removed_options_load_when_inert_and_are_refused_otherwise():
+    """A config written before the options were removed (e.g. a checkpoint header) loads
+    when they were at their inert values; an active one is refused by name."""
+    old = {**load_preset("smoke").to_dict(), "lr_end_factor": 1.0, "target_tau": 0.0,
+           "policy_ema": 0.0, "grad_clip": 0.0, "demo_margin_weight": 0.0, "demo_margin": 0.8,
+           "commit_rule": False}
+    assert from_dict(old) == load_preset("smoke")
+    for name, value in (("target_tau", 0.5), ("commit_rule", True), ("policy_ema", 0.1)):
+        with pytest.raises(ValueError, match=f"TrainConfig.{name} = .* was removed"):
+            from_dict({**old, name: value})

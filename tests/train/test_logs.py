@@ -6,8 +6,8 @@ import struct
 
 import pytest
 
-from hybridhrl.train import tensorboard as tb
-from hybridhrl.train.driver import write_csv
+from hybridhrl.train import logs as tb
+from hybridhrl.train.logs import read_csv, write_csv
 
 event_pb2 = pytest.importorskip("tensorboardX.proto.event_pb2")
 
@@ -56,7 +56,14 @@ def test_export_run_writes_each_seed_and_skips_blank_cells(tmp_path):
     assert read_scalars(log_dir / "seed1")["train/success"] == [(40, 0.75)]
 
 
-def test_main_refuses_a_folder_without_curves(tmp_path, capsys):
-    assert tb.main([str(tmp_path)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no curves.csv" in err[0]
+def test_export_refuses_a_folder_without_curves(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no curves.csv"):
+        tb.export_run(tmp_path)
+
+
+def test_csv_round_trip(tmp_path):
+    rows = [{"a": 1, "b": 0.5}, {"a": 2, "c": "x"}]
+    write_csv(tmp_path / "r.csv", rows)
+    assert read_csv(tmp_path / "r.csv") == [{"a": "1", "b": "0.5", "c": ""},
+                                            {"a": "2", "b": "", "c": "x"}]
+    assert read_csv(tmp_path / "missing.csv") == []
