@@ -118,8 +118,8 @@ def test_harness_rollout_replays_step_by_step(scene):
 
 
 def test_stopping_rule_caps_the_throttle_under_wait_only(scene):
-    from hybridhrl.control.pid import ControllerParams
     from hybridhrl.control.options import option_action
+    from hybridhrl.control.pid import ControllerParams
 
     env, params, obs, state = scene
     ctrl = ControllerParams()

@@ -6,6 +6,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+
+from hybridhrl.agents.rule import RulePolicy, RuleThresholds, arrival_time, rule_option
+from hybridhrl.control.options import CONSERVATIVE, PROACTIVE
+from hybridhrl.env.env import IntersectionEnv
+from hybridhrl.env.params import default_params
 from scenes import (
     NORTHBOUND,
     ONCOMING_INNER,
@@ -17,11 +22,6 @@ from scenes import (
     with_ego,
     with_task,
 )
-
-from hybridhrl.control.options import CONSERVATIVE, PROACTIVE
-from hybridhrl.agents.rule import RulePolicy, RuleThresholds, arrival_time, rule_option
-from hybridhrl.env.env import IntersectionEnv
-from hybridhrl.env.params import default_params
 
 
 def _roll(scenario, state, params, steps):

@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scenes import base, no_cars, run_policy, with_ego, with_task
 
+from hybridhrl.agents.rule import RulePolicy, RuleThresholds
 from hybridhrl.control.pid import (
     ControllerParams,
     accel_to_throttle,
@@ -15,10 +15,10 @@ from hybridhrl.control.pid import (
     steer_to_point,
     track_waypoint,
 )
-from hybridhrl.agents.rule import RulePolicy, RuleThresholds
 from hybridhrl.scenarios.left_turn import EGO_ROUTE
 from hybridhrl.sim.bicycle import EgoParams, make_ego
 from hybridhrl.sim.layout import make_layout, project_to_route
+from scenes import base, no_cars, run_policy, with_ego, with_task
 
 STRAIGHT_BOUND = 0.05  # [m] steady cross-track error on a straight lane (after settling)
 ARC_BOUND = 0.35  # [m] largest cross-track error through the left-turn arc

@@ -6,7 +6,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scenes import base, no_cars, with_ego, with_task
 
 from hybridhrl.control import options
 from hybridhrl.control.waypoints import (
@@ -17,6 +16,7 @@ from hybridhrl.control.waypoints import (
     waypoint_action,
     waypoint_targets,
 )
+from scenes import base, no_cars, with_ego, with_task
 
 
 def test_grid_size_and_validation():

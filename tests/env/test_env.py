@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from hybridhrl import AutoReset, IntersectionEnv, replace_params
-from hybridhrl.scenarios.base import layout_of
 from hybridhrl.env.events import StepInfo
 from hybridhrl.scenarios import SCENARIO_NAMES
+from hybridhrl.scenarios.base import layout_of
 from hybridhrl.sim.bicycle import make_ego
 from hybridhrl.sim.collision import boxes_overlap
 from hybridhrl.sim.layout import on_drivable_surface

@@ -9,9 +9,9 @@ import pytest
 from hybridhrl.agents.rule import RulePolicy
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
+from hybridhrl.env.rewards import hybrid_reward
 from hybridhrl.evaluate.rollout import TIMEOUT, case_keys, rollout
 from hybridhrl.evaluate.seeds import EVAL_SEED, RESERVED_SEEDS, TRAIN_SEED_OFFSET, train_seed
-from hybridhrl.env.rewards import hybrid_reward
 
 STEPS = 60
 
