@@ -12,14 +12,16 @@ from hybridhrl.env.rewards import default_reward, hybrid_reward, reward_terms, t
 
 W = RewardParams(success_reward=100.0, collision_penalty=50.0, off_road_penalty=30.0,
                  timeout_penalty=20.0, time_penalty=0.2, jerk_limit=10.0, jerk_penalty=0.1,
-                 lane_deviation_penalty=0.5, unsafe_ttc=1.5, unsafe_penalty=0.3)
+                 lane_deviation_penalty=0.5, unsafe_ttc=1.5, unsafe_penalty=0.3,
+                 forced_brake_penalty=4.0)
 T = 0.2  # the time penalty, charged to every layer every step
 
 
 def info(**kw):
     base = {"collision": False, "off_road": False, "timeout": False, "success": False,
             "stuck": False, "jerk_long": 0.0, "jerk_lat": 0.0, "lane_deviation": 0.0,
-            "min_ttc": 10.0, "speed": 0.0, "accel": 0.0, "steer": 0.0}
+            "min_ttc": 10.0, "speed": 0.0, "accel": 0.0, "steer": 0.0, "forced_brake": False,
+            "induced_decel": 0.0}
     base.update(kw)
     return StepInfo(**{k: jnp.asarray(v) for k, v in base.items()})
 
@@ -39,6 +41,10 @@ TABLE = [
      {"behavior": -T - 50, "throttle": -T, "steering": -T}),
     ("collision while conservative -> throttle", {"collision": True}, CONSERVATIVE,
      {"behavior": -T, "throttle": -T - 50, "steering": -T}),
+    ("forced brake while proactive -> behavior", {"forced_brake": True}, PROACTIVE,
+     {"behavior": -T - 4, "throttle": -T, "steering": -T}),
+    ("forced brake while conservative -> throttle", {"forced_brake": True}, CONSERVATIVE,
+     {"behavior": -T, "throttle": -T - 4, "steering": -T}),
     ("timeout while conservative -> behavior", {"timeout": True}, CONSERVATIVE,
      {"behavior": -T - 20, "throttle": -T, "steering": -T}),
     ("timeout while proactive -> throttle", {"timeout": True}, PROACTIVE,
@@ -99,8 +105,9 @@ def test_terms_sum_to_layer_rewards_and_batch():
 
 def test_default_reward_matches_its_terms():
     w = W
-    i = info(collision=True, lane_deviation=2.0, jerk_long=12.0, min_ttc=1.0)
-    # -50 collision, -0.2 time, -0.1 jerk, -1.0 lane (0.5 per m), -0.3 unsafe
-    assert float(default_reward(i, w)) == pytest.approx(-50 - 0.2 - 0.1 - 1.0 - 0.3, abs=1e-5)
+    i = info(collision=True, lane_deviation=2.0, jerk_long=12.0, min_ttc=1.0, forced_brake=True)
+    # -50 collision, -0.2 time, -0.1 jerk, -1.0 lane (0.5 per m), -0.3 unsafe, -4 forced brake
+    assert float(default_reward(i, w)) == pytest.approx(-50 - 0.2 - 0.1 - 1.0 - 0.3 - 4,
+                                                        abs=1e-5)
     assert float(default_reward(info(success=True), w)) == pytest.approx(100 - 0.2, abs=1e-5)
     assert float(default_reward(info(timeout=True), w)) == pytest.approx(-20 - 0.2, abs=1e-5)

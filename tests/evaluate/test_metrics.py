@@ -9,12 +9,14 @@ from hybridhrl.evaluate.metrics import mean_interval, outcome_interval, summariz
 from hybridhrl.evaluate.rollout import COLLISION, OFF_ROAD, SUCCESS, TIMEOUT, EpisodeRecord
 
 
-def _records(outcomes, steps, rets, beh, thr, ste, ttc, jerk, pro):
+def _records(outcomes, steps, rets, beh, thr, ste, ttc, jerk, pro, forced=None, decel=None):
     a = lambda v, dt=float: np.asarray(v, dt)  # noqa: E731
     n = len(outcomes)
     return EpisodeRecord(outcome=a(outcomes, int), steps=a(steps, int), ret=a(rets),
                          behavior_reward=a(beh), throttle_reward=a(thr), steering_reward=a(ste),
                          min_ttc=a(ttc), jerk_sum=a(jerk), proactive_steps=a(pro, int),
+                         forced_brake=a(forced or [False] * n, bool),
+                         max_induced_decel=a(decel or [0.0] * n),
                          start_lane=np.zeros(n, int), blocked_lane=np.zeros(n, int))
 
 
@@ -29,6 +31,8 @@ def test_hand_built_outcomes():
         ttc=[10.0, 4.0, 0.0, 10.0, 6.0],
         jerk=[100.0, 70.0, 20.0, 0.0, 60.0],
         pro=[50, 35, 20, 0, 0],
+        forced=[False, True, True, False, False],
+        decel=[1.0, 6.5, 8.0, 0.0, 2.0],
     )
     m = summarize(rec, dt=0.1)
     assert m["success"] == pytest.approx(0.4)
@@ -45,6 +49,9 @@ def test_hand_built_outcomes():
     assert m["mean_jerk"] == pytest.approx(250.0 / 450.0)
     assert m["time_to_cross"] == pytest.approx(6.0)  # (50 + 70) / 2 steps * 0.1 s
     assert m["proactive_fraction"] == pytest.approx(105.0 / 450.0)
+    assert m["forced_brake"] == pytest.approx(0.4)
+    assert m["safe_success"] == pytest.approx(0.2)  # the second success forced a brake
+    assert m["max_induced_decel"] == pytest.approx(17.5 / 5)
 
 
 def test_no_success_gives_no_time_to_cross():

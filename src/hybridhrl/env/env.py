@@ -162,6 +162,8 @@ class IntersectionEnv:
             speed=ego.speed,
             accel=ego.accel,
             steer=ego.steer,
+            forced_brake=no,
+            induced_decel=jnp.float32(0.0),
         )
         return obs, info
 

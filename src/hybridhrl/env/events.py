@@ -41,6 +41,8 @@ class StepInfo(eqx.Module):
     speed: jnp.ndarray  # ego speed [m/s]
     accel: jnp.ndarray  # ego acceleration applied [m/s^2]
     steer: jnp.ndarray  # ego steering angle applied [rad]
+    forced_brake: jnp.ndarray  # bool, a car reacting to the ego braked harder than hard_brake
+    induced_decel: jnp.ndarray  # hardest braking of a car reacting to the ego [m/s^2], >= 0
     final_obs: jnp.ndarray | None = None  # (..., D) last obs of the episode (AutoReset only)
 
     def replace(self, **changes) -> StepInfo:

@@ -53,8 +53,8 @@ ACTION_LEVELS = ("continuous", "discrete", "behavior", "waypoint")
 OBS_BOUND = 10.0
 ACTION_TOLERANCE = 1e-6  # continuous actions may exceed [-1, 1] by this much (float rounding)
 _INFO_FLOAT_KEYS = ("jerk_long", "jerk_lat", "lane_deviation", "min_ttc", "speed", "accel",
-                    "steer")
-_INFO_BOOL_KEYS = ("collision", "off_road", "timeout", "success", "stuck")
+                    "steer", "induced_decel")
+_INFO_BOOL_KEYS = ("collision", "off_road", "timeout", "success", "stuck", "forced_brake")
 _LAYER_KEYS = ("reward_behavior", "reward_throttle", "reward_steering")
 # Rows of the vector env's packed per-step outputs (one float32 and one bool matrix, (K, B)).
 _VEC_FLOAT_ROWS = ("reward",) + _INFO_FLOAT_KEYS + _LAYER_KEYS + ("option",)

@@ -8,8 +8,8 @@ conservative option (WAIT in the left turn, FOLLOW in go straight), 1 = the proa
 Credit assignment of the hybrid reward (DESIGN.md §4), pinned down by tests/env/test_rewards.py:
 
   event                           active option        layer penalized
-  collision                       proactive            behavior
-  collision                       conservative         throttle
+  collision, forced brake         proactive            behavior
+  collision, forced brake         conservative         throttle
   timeout                         conservative         behavior
   timeout                         proactive            throttle
   off-road, lane-centre deviation any                  steering
@@ -39,13 +39,15 @@ LAYERS = ("behavior", "throttle", "steering")
 
 
 def step_penalties(info, w):
-    """Per-step shaping terms (all >= 0), each a scalar: time, jerk_long, jerk_lat, lane, unsafe."""
+    """Per-step shaping terms (all >= 0), each a scalar: time, jerk_long, jerk_lat, lane,
+    unsafe, forced_brake."""
     return {
         "time": jnp.asarray(w.time_penalty, jnp.float32),
         "jerk_long": w.jerk_penalty * (jnp.abs(info.jerk_long) > w.jerk_limit),
         "jerk_lat": w.jerk_penalty * (jnp.abs(info.jerk_lat) > w.jerk_limit),
         "lane": w.lane_deviation_penalty * info.lane_deviation,
         "unsafe": w.unsafe_penalty * (info.min_ttc < w.unsafe_ttc),
+        "forced_brake": w.forced_brake_penalty * info.forced_brake,
     }
 
 
@@ -85,6 +87,7 @@ def reward_terms(info, option, w):
             "time": -shaping["time"] + zero,
             "success": success + zero,
             "collision": jnp.where(proactive, -collision, 0.0),
+            "forced_brake": jnp.where(proactive, -shaping["forced_brake"], 0.0),
             "timeout": jnp.where(proactive, 0.0, -timeout),
             "unsafe": -shaping["unsafe"] + zero,
         },
@@ -92,6 +95,7 @@ def reward_terms(info, option, w):
             "time": -shaping["time"] + zero,
             "success": success + zero,
             "collision": jnp.where(proactive, 0.0, -collision),
+            "forced_brake": jnp.where(proactive, 0.0, -shaping["forced_brake"]),
             "timeout": jnp.where(proactive, -timeout, 0.0),
             "jerk": -shaping["jerk_long"] + zero,
         },

@@ -5,8 +5,12 @@ Stable keys (read by later tools and users' scripts): `success`, `collision`, `o
 `steering_reward`, `return`, `steps` (means over episodes). Beyond the paper: `min_ttc`
 (mean over episodes of each episode's smallest TTC [s], capped at the TTC horizon),
 `mean_jerk` (mean over all steps of |(jerk_long, jerk_lat)| [m/s^3]), `time_to_cross` (mean
-episode duration of the successful episodes [s], None when none succeeded) and
-`proactive_fraction` (share of steps with option 1).
+episode duration of the successful episodes [s], None when none succeeded),
+`proactive_fraction` (share of steps with option 1), and the safety metrics of planner
+benchmarks: `forced_brake` (fraction of episodes in which a car reacting to the ego braked
+harder than `EnvParams.hard_brake`), `safe_success` (fraction of episodes that succeeded with
+no forced brake on the way) and `max_induced_decel` (mean over episodes of the hardest
+braking the ego caused [m/s^2]).
 """
 
 from __future__ import annotations
@@ -19,7 +23,8 @@ from hybridhrl.env.rewards import OUTCOMES
 
 METRIC_KEYS = ("success", "collision", "off_road", "timeout", "behavior_reward",
                "throttle_reward", "steering_reward", "return", "steps", "min_ttc", "mean_jerk",
-               "time_to_cross", "proactive_fraction")
+               "time_to_cross", "proactive_fraction", "forced_brake", "safe_success",
+               "max_induced_decel")
 
 
 def _np(x):
@@ -51,6 +56,10 @@ def summarize(rec, dt: float = 0.1) -> dict:
     out["time_to_cross"] = float(np.mean(steps[ok]) * dt) if ok.any() else None
     out["proactive_fraction"] = (float(np.sum(_np(rec.proactive_steps)) / total)
                                  if total > 0 else 0.0)
+    forced = _np(rec.forced_brake).astype(bool)
+    out["forced_brake"] = float(np.mean(forced))
+    out["safe_success"] = float(np.mean(ok & ~forced))
+    out["max_induced_decel"] = float(np.mean(_np(rec.max_induced_decel)))
     return out
 
 

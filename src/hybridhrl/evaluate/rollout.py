@@ -41,6 +41,8 @@ class EpisodeRecord(eqx.Module):
     min_ttc: jnp.ndarray  # smallest time-to-collision with any car seen [s] (capped)
     jerk_sum: jnp.ndarray  # sum over steps of |(jerk_long, jerk_lat)| [m/s^3]
     proactive_steps: jnp.ndarray  # int32 steps with option 1 (GO / LANE_CHANGE)
+    forced_brake: jnp.ndarray  # bool, some car reacting to the ego braked harder than allowed
+    max_induced_decel: jnp.ndarray  # hardest braking of a car reacting to the ego [m/s^2]
     start_lane: jnp.ndarray  # int32 task facts, for breakdowns
     blocked_lane: jnp.ndarray
 
@@ -82,7 +84,8 @@ def _episode(env, policy, params, num_steps: int, trajectory: bool, key):
     rec = EpisodeRecord(
         outcome=jnp.int32(TIMEOUT), steps=jnp.int32(0), ret=f0, behavior_reward=f0,
         throttle_reward=f0, steering_reward=f0, min_ttc=jnp.float32(TTC_MAX), jerk_sum=f0,
-        proactive_steps=jnp.int32(0), start_lane=state.task.start_lane,
+        proactive_steps=jnp.int32(0), forced_brake=jnp.bool_(False), max_induced_decel=f0,
+        start_lane=state.task.start_lane,
         blocked_lane=state.task.blocked_lane,
     )
 
@@ -104,6 +107,8 @@ def _episode(env, policy, params, num_steps: int, trajectory: bool, key):
             min_ttc=jnp.minimum(rec.min_ttc, info.min_ttc),
             jerk_sum=rec.jerk_sum + jnp.hypot(info.jerk_long, info.jerk_lat),
             proactive_steps=rec.proactive_steps + (out.option == 1).astype(jnp.int32),
+            forced_brake=rec.forced_brake | info.forced_brake,
+            max_induced_decel=jnp.maximum(rec.max_induced_decel, info.induced_decel),
             start_lane=rec.start_lane,
             blocked_lane=rec.blocked_lane,
         )
