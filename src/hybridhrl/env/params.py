@@ -97,13 +97,11 @@ class EnvParams(eqx.Module):
 
 
 # Density calibration (hybridhrl.evaluate.sweep, thresholds re-tuned per density on the tuning
-# seeds): the tuned rule baseline lands near the paper's success rates (left turn ~52 %, go
-# straight ~80 %). `entry_gap_mean` is tied to the density (1000 / density - vehicle length,
-# at least entry_gap_min + 1 m) so that re-entering traffic keeps the initial density; with 12
-# vehicle slots the sustained flow saturates near 50 veh/km/lane, so above that the density
-# acts through the initial scene, and the return-tuned rule trades collisions for timeouts as
-# density grows, so its success levels off near 57-60 % from 85 veh/km/lane up (the sweep is
-# stored in hybridhrl/configs/rule_left_turn.json). 90 gives the paper's collision share (~19 %).
+# seeds): the default densities are those at which the tuned rule baseline lands near the
+# paper's success rates (left turn ~52 %, go straight ~80 %). `entry_gap_mean` is tied to the
+# density (1000 / density - vehicle length, at least entry_gap_min + 1 m) so that re-entering
+# traffic keeps the initial density. The sweeps are stored in hybridhrl/configs/rule_*.json;
+# what they measured is in docs/experiments.md (Calibration).
 _SCENARIO_DEFAULTS = {
     "left_turn": {"density": 90.0, "min_spacing": 8.0, "entry_gap_mean": 11.0},
     "go_straight": {"ego_distance_min": 10.0, "ego_distance_max": 40.0, "ego_speed_max": 6.0,

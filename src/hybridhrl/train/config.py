@@ -2,7 +2,7 @@
 
 A `TrainConfig` fixes everything that shapes the compiled training program (static: sizes,
 bins, steps) plus the numeric knobs. Presets are JSON files named after the preset (`smoke`,
-`quick`, `paper`, `paper-conflict`) holding a partial config (nested dicts);
+`quick`, `paper`, `paper-conflict`, `paper-ensemble`) holding a partial config (nested dicts);
 `load_preset(name, **overrides)` fills the rest from the defaults below. Per-scenario overrides
 live under the key `"per_scenario": {"left_turn": {...}, "go_straight": {...}}`; a preset
 may start from another one, named in `"base"`.
@@ -126,8 +126,7 @@ class TrainConfig:
         learned throttle is capped by that option's controller, so WAIT holds at the stop line
         (DESIGN.md §3: each option has a stopping rule); the throttle layer may still brake.
         On by default: without it the throttle layer, not the behavior layer, ends up deciding
-        when to go (left turn, paper preset, 3 seeds: 62.9 +- 5.4 % success without,
-        77.8 +- 0.8 % with).
+        when to go (measured in docs/experiments.md).
       ensemble_size: K > 1: the final evaluation also evaluates every group of K consecutive
         seeds as one policy that acts on the mean of its members' Q-values
         (`agents.learned.ensemble_networks`; eval_ensemble{g}.json, summary.json
