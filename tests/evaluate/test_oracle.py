@@ -7,13 +7,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scenes import base, no_cars, with_cars
 
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.evaluate import oracle
 from hybridhrl.evaluate.rollout import case_keys
 from hybridhrl.scenarios.base import layout_of
 from hybridhrl.sim.layout import EAST, STRAIGHT_INNER, route_id
+from scenes import base, no_cars, with_cars
 
 
 class FixedScene(IntersectionEnv):
