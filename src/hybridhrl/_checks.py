@@ -56,9 +56,23 @@ def check_range(
         )
 
 
+def check_int(owner: str, name: str, value, low: int, high: int | None = None) -> None:
+    """Raise ValueError naming `owner.name` unless `value` is an integer (not a bool, not a
+    float) in [low, high]."""
+    allowed = f"[{low}, {high}]" if high is not None else f">= {low}"
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{owner}.{name} = {value!r} must be an integer {allowed}")
+    if value < low or (high is not None and value > high):
+        raise ValueError(f"{owner}.{name} = {value!r} is out of range; allowed {allowed}")
+
+
 def check_choice(owner: str, name: str, value, choices) -> None:
-    """Raise ValueError when `value` is not one of `choices`."""
-    if value not in choices:
+    """Raise ValueError when `value` is not one of `choices` (also for unhashable values)."""
+    try:
+        ok = isinstance(value, str) and value in choices
+    except TypeError:
+        ok = False
+    if not ok:
         raise ValueError(
             f"{owner}.{name} = {value!r} is not allowed; choose one of {sorted(choices)}"
         )

@@ -3,19 +3,28 @@
     hybridhrl demo            render a demo episode per scenario, print the throughput
     hybridhrl render ...      one episode to GIF/MP4
     hybridhrl bench ...       simulator throughput table
+    hybridhrl evaluate ...    a policy on the fixed test cases, in the paper's table layout
+    hybridhrl train ...       train an agent, many seeds at once
+    hybridhrl tune ...        grid-search the rule thresholds on the tuning seeds
+    hybridhrl sweep ...       rule success against traffic density
+    hybridhrl ceiling ...     how much of the test set some rule setting solves
+    hybridhrl results ...     results table (markdown) over training runs
+    hybridhrl tensorboard ... export a run's curves.csv as TensorBoard events
 
 Adding a command: write `hybridhrl/commands/<name>.py` with `add_arguments(parser)` and
 `run(args) -> int`, and add one line to `COMMANDS`. A command's module is imported only when
 that command runs, so `hybridhrl --help` stays fast and a missing module breaks nothing else.
 
-User mistakes (bad arguments, ValueError from parameter checks, unwritable paths) end with
-one line `hybridhrl: error: ...` on stderr and exit code 2, never a traceback (set
-HYBRIDHRL_DEBUG=1 to see the traceback of a ValueError).
+User mistakes (bad arguments, ValueError from parameter checks, unwritable paths, damaged
+checkpoints) end with one line `hybridhrl: error: ...` on stderr and exit code 2, never a
+traceback (set HYBRIDHRL_DEBUG=1 to see the traceback of a ValueError). Open progress bars
+are closed before the line is printed.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -34,6 +43,16 @@ COMMANDS: dict[str, tuple[str, str]] = {
                  "evaluate a policy on the fixed test cases (the paper's table)"),
     "train": ("hybridhrl.commands.train",
               "train an agent (hybrid2, hybrid3, ddqn, hybrid2-noheur), many seeds at once"),
+    "tune": ("hybridhrl.commands.tune",
+             "grid-search the rule thresholds on the tuning seeds; write a rule preset"),
+    "sweep": ("hybridhrl.commands.sweep",
+              "rule success against traffic density (optionally re-tuned per density)"),
+    "ceiling": ("hybridhrl.commands.ceiling",
+                "share of the test cases some rule threshold setting solves (an oracle)"),
+    "results": ("hybridhrl.commands.results",
+                "markdown results table over training runs and evaluation JSONs"),
+    "tensorboard": ("hybridhrl.commands.tensorboard",
+                    "export a training run's curves.csv as TensorBoard events"),
 }
 
 
@@ -86,7 +105,16 @@ def _command_in(argv: list[str]) -> str | None:
     return None
 
 
+def _close_progress_bars() -> None:
+    """Close every open tqdm bar, so that an error line never lands in the middle of one."""
+    tqdm = getattr(sys.modules.get("tqdm"), "tqdm", None)
+    for bar in list(getattr(tqdm, "_instances", ()) or ()):
+        with contextlib.suppress(Exception):  # a broken bar must not hide the error
+            bar.close()
+
+
 def _fail(message: str) -> int:
+    _close_progress_bars()
     print(f"{PROG}: error: {' '.join(str(message).split())}", file=sys.stderr)
     return 2
 
@@ -112,9 +140,10 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(f"{err} (a package is missing: pip install 'hybridhrl[plot]')"
                      if "pip install" not in str(err) else str(err))
     except OSError as err:
-        where = f" {err.filename!r}" if getattr(err, "filename", None) else ""
-        return _fail(f"cannot write{where}: {err.strerror or err}")
+        where = f"{err.filename!r}: " if getattr(err, "filename", None) else ""
+        return _fail(f"{where}{err.strerror or err}")
     except KeyboardInterrupt:
+        _close_progress_bars()
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
 

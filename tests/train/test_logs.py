@@ -57,7 +57,7 @@ def test_export_run_writes_each_seed_and_skips_blank_cells(tmp_path):
 
 
 def test_export_refuses_a_folder_without_curves(tmp_path):
-    with pytest.raises(FileNotFoundError, match="no curves.csv"):
+    with pytest.raises(ValueError, match="no curves.csv"):
         tb.export_run(tmp_path)
 
 

@@ -8,38 +8,43 @@ from __future__ import annotations
 
 from hybridhrl.commands import (
     add_scenario_argument,
+    check_output_dir,
     float_in,
-    int_at_least,
+    int_in,
+    make_dir,
     progress,
     scenarios_of,
-    writable_dir,
+    seed_type,
 )
 
 DEFAULT_BENCH_BATCH = 1024
 DEFAULT_BENCH_STEPS = 100
+MAX_EPISODE_STEPS = 100_000  # frames are kept in memory
+MAX_BATCH = 1 << 20
 
 
 def add_arguments(parser):
     parser.add_argument("--out", default="demo", metavar="DIR",
                         help="folder for <scenario>.gif (default: demo)")
     add_scenario_argument(parser, allow_both=True, default="both")
-    parser.add_argument("--seed", type=int_at_least(0), default=0,
-                        help="episode seed (default: 0)")
-    parser.add_argument("--steps", type=int_at_least(1), default=None,
+    parser.add_argument("--seed", type=seed_type(), default=0,
+                        help="episode seed, 0 to 2**31-1 (default: 0)")
+    parser.add_argument("--steps", type=int_in(1, MAX_EPISODE_STEPS), default=None,
                         help="episode length limit in steps (default: the scenario's max_steps)")
     parser.add_argument("--fps", type=float_in(0.0, 100.0), default=10.0,
                         help="GIF frame rate (default: 10, real time at dt = 0.1 s)")
-    parser.add_argument("--bench-batch", type=int_at_least(1), default=DEFAULT_BENCH_BATCH,
+    parser.add_argument("--bench-batch", type=int_in(1, MAX_BATCH), default=DEFAULT_BENCH_BATCH,
                         metavar="B", help=f"scenes per batch for the throughput measurement "
                         f"(default: {DEFAULT_BENCH_BATCH})")
-    parser.add_argument("--bench-steps", type=int_at_least(1), default=DEFAULT_BENCH_STEPS,
+    parser.add_argument("--bench-steps", type=int_in(1, 10**6), default=DEFAULT_BENCH_STEPS,
                         metavar="N", help=f"steps per timed run (default: {DEFAULT_BENCH_STEPS})")
     parser.add_argument("--no-bench", action="store_true", help="skip the throughput measurement")
 
 
 def run(args) -> int:
-    out = writable_dir(args.out)
+    out = check_output_dir(args.out)
     scenarios = scenarios_of(args.scenario)
+    make_dir(out)
 
     import jax
 

@@ -10,7 +10,16 @@ disjoint from tuning and training seeds); `--out` writes the result JSON whose t
 
 from __future__ import annotations
 
-from hybridhrl.commands import add_scenario_argument, int_at_least, writable_file
+from hybridhrl.commands import (
+    EPISODES_MAX,
+    add_scenario_argument,
+    check_output_file,
+    check_policy,
+    int_in,
+    policy_scenarios,
+    progress,
+    seed_type,
+)
 
 CHUNK = 100  # episodes per compiled call (drives the progress bar)
 
@@ -18,10 +27,12 @@ CHUNK = 100  # episodes per compiled call (drives the progress bar)
 def add_arguments(parser):
     add_scenario_argument(parser, allow_both=True, default="both")
     parser.add_argument("--policy", default="rule", metavar="NAME",
-                        help="policy: rule (default); learned agents register more names")
-    parser.add_argument("--episodes", type=int_at_least(1), default=None,
+                        help="policy: rule (default), scripted, random, or a checkpoint "
+                        "(RUN_DIR or RUN_DIR/policy.ckpt from hybridhrl train; with --scenario "
+                        "both it runs on the scenario it was trained on)")
+    parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
                         help="number of test cases (default: 500, the paper's)")
-    parser.add_argument("--seed", type=int_at_least(0), default=None,
+    parser.add_argument("--seed", type=seed_type(), default=None,
                         help="evaluation seed (default: the fixed test seed)")
     parser.add_argument("--out", default=None, metavar="FILE",
                         help="write the results as JSON (.json); with --scenario both, one "
@@ -29,7 +40,7 @@ def add_arguments(parser):
     parser.add_argument("--ensemble", action="store_true",
                         help="a checkpoint: evaluate all its seeds as one policy acting on "
                         "their mean Q-values (default: its seed 0)")
-    parser.add_argument("--train-seed", type=int_at_least(0), default=None, metavar="I",
+    parser.add_argument("--train-seed", type=int_in(0), default=None, metavar="I",
                         help="a checkpoint: evaluate its training seed I (default: 0; "
                         "`hybridhrl train --seeds N` stores seeds 0 to N-1)")
     parser.add_argument("--no-paper", action="store_true",
@@ -37,29 +48,18 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from hybridhrl.commands import scenarios_of
-
-    out = None if args.out is None else writable_file(args.out, (".json",))
-    import sys
-
-    from tqdm.auto import tqdm
+    out = None if args.out is None else check_output_file(args.out, (".json",))
+    scenarios = policy_scenarios(args.policy, args.scenario)  # a checkpoint knows its scenario
+    policies = {s: check_policy(args.policy, s, ensemble=args.ensemble,
+                                train_seed=args.train_seed) for s in scenarios}
 
     from hybridhrl.evaluate.harness import enable_compilation_cache, evaluate_policy, write_result
-    from hybridhrl.evaluate.policies import load_policy
     from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
     from hybridhrl.evaluate.tables import format_table, with_paper
 
-    enable_compilation_cache()
+    enable_compilation_cache()  # every check passed: only now is anything written
     episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
     seed = EVAL_SEED if args.seed is None else args.seed
-    scenarios = scenarios_of(args.scenario)
-    if args.scenario == "both" and str(args.policy).endswith(".ckpt"):
-        from hybridhrl.agents.checkpoint import read_header  # a checkpoint knows its scenario
-
-        scenarios = [read_header(args.policy)["scenario"]]
-    # fails early on a bad name
-    policies = {s: load_policy(args.policy, s, ensemble=args.ensemble,
-                               train_seed=args.train_seed) for s in scenarios}
     label = args.policy
     if args.ensemble:
         label = f"{args.policy} (ensemble)"
@@ -67,8 +67,7 @@ def run(args) -> int:
         label = f"{args.policy} (seed {args.train_seed})"
     docs = []
     for scenario in scenarios:
-        with tqdm(total=episodes, desc=f"{scenario} {label} (compile + run)",
-                  unit="ep", leave=False, file=sys.stderr, disable=None) as bar:
+        with progress(episodes, f"{scenario} {label} (compile + run)", unit="ep") as bar:
             doc = evaluate_policy(scenario, policies[scenario], policy_name=label,
                                   episodes=episodes, seed=seed, chunk=min(CHUNK, episodes),
                                   progress=bar.update)

@@ -8,11 +8,16 @@ from __future__ import annotations
 
 from hybridhrl.commands import (
     add_scenario_argument,
+    check_output_file,
+    check_policy,
     float_in,
-    int_at_least,
+    int_in,
+    make_parent,
     progress,
-    writable_file,
+    seed_type,
 )
+
+MAX_EPISODE_STEPS = 100_000  # frames are kept in memory
 
 
 def add_arguments(parser):
@@ -20,26 +25,27 @@ def add_arguments(parser):
     parser.add_argument("--out", default="episode.gif", metavar="FILE",
                         help="output .gif or .mp4 (MP4 needs imageio-ffmpeg; "
                         "default: episode.gif)")
-    parser.add_argument("--seed", type=int_at_least(0), default=0,
-                        help="episode seed (default: 0)")
-    parser.add_argument("--steps", type=int_at_least(1), default=None,
+    parser.add_argument("--seed", type=seed_type(), default=0,
+                        help="episode seed, 0 to 2**31-1 (default: 0)")
+    parser.add_argument("--steps", type=int_in(1, MAX_EPISODE_STEPS), default=None,
                         help="episode length limit in steps (default: the scenario's max_steps)")
     parser.add_argument("--policy", default="scripted", metavar="NAME",
                         help="who drives: scripted (default), rule, random, or a checkpoint "
                         "(RUN_DIR or RUN_DIR/policy.ckpt from hybridhrl train)")
-    parser.add_argument("--train-seed", type=int_at_least(0), default=None, metavar="I",
+    parser.add_argument("--train-seed", type=int_in(0), default=None, metavar="I",
                         help="a checkpoint: its training seed I drives (default: 0)")
     parser.add_argument("--fps", type=float_in(0.0, 100.0), default=10.0,
                         help="frame rate (default: 10, real time at dt = 0.1 s)")
     parser.add_argument("--scale", type=float_in(0.0, 200.0), default=None, metavar="PX_PER_M",
                         help="pixels per metre (default: 5.5, i.e. about 51 m of each arm)")
-    parser.add_argument("--size", type=int_at_least(16), default=640, metavar="PX",
-                        help="square image size in pixels (default: 640)")
+    parser.add_argument("--size", type=int_in(16, 4096), default=640, metavar="PX",
+                        help="square image size in pixels, 16 to 4096 (default: 640)")
 
 
 def run(args) -> int:
-    path = writable_file(args.out, (".gif", ".mp4"))
+    path = check_output_file(args.out, (".gif", ".mp4"))
     scenario = args.scenario.replace("-", "_")
+    policy = check_policy(args.policy, scenario, train_seed=args.train_seed)
 
     import jax
 
@@ -51,11 +57,10 @@ def run(args) -> int:
         render_episode,
         rollout_frames,
     )
-    from hybridhrl.evaluate.policies import env_for, load_policy
+    from hybridhrl.evaluate.policies import env_for
 
     check_writer(path)
-
-    policy = load_policy(args.policy, scenario, train_seed=args.train_seed)
+    make_parent(path)  # every check passed: only now is anything created
     env = env_for(scenario, policy)
     params = env.default_params
     scale = DEFAULT_VIEW.pixels_per_metre * args.size / 640 if args.scale is None else args.scale

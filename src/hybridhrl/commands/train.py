@@ -1,41 +1,70 @@
 """`hybridhrl train`: train an agent on a scenario, many seeds at once.
 
-    hybridhrl train --scenario left_turn --agent hybrid2 --preset quick --seeds 3 --out runs/lt
+    hybridhrl train --scenario left-turn --agent hybrid2 --preset quick --seeds 3 --out runs/lt
 
 Leaves in --out: state.ckpt (resume with --resume), policy.ckpt (for `hybridhrl evaluate
 --policy`), curves.csv, eval.json / eval_seed{i}.json (500 test cases), summary.json, and
 with --tensorboard the curves as TensorBoard events in tensorboard/seed{i}/.
+
+Everything is checked before anything is compiled or written: the config (every --set value,
+nested ones included), --out (a folder that already holds a run is refused unless --resume;
+--resume continues from its state.ckpt, whose header must be intact and written for the same
+config, and starts afresh where the folder holds no run yet, so that the same command line
+can be rerun after an interruption), and --tensorboard (needs --out and tensorboardX).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
+from pathlib import Path
 
 from hybridhrl.agents.names import AGENTS
-from hybridhrl.train.config import EXPLORATION_READINGS, PRESETS
+from hybridhrl.commands import (
+    UserError,
+    add_scenario_argument,
+    check_output_dir,
+    choice_type,
+    int_in,
+    make_dir,
+    seed_type,
+)
+from hybridhrl.train.names import EXPLORATION_READINGS, PRESETS
+
+# The files a run leaves in --out: their presence marks a folder as holding a run.
+RUN_FILES = ("state.ckpt", "policy.ckpt", "best.ckpt", "curves.csv", "summary.json",
+             "eval.json")
+# Config fields that have their own option (a --set of them would be ignored or conflict).
+OWN_OPTIONS = {"scenario": "--scenario", "agent": "--agent", "num_seeds": "--seeds",
+               "total_steps": "--steps", "exploration.reading": "--reading"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", default="left_turn",
-                   help="left_turn or go_straight (dashes accepted)")
-    p.add_argument("--agent", default="hybrid2", help=f"one of {', '.join(AGENTS)}")
+    add_scenario_argument(p, allow_both=False, default="left-turn")
+    p.add_argument("--agent", default="hybrid2", type=choice_type(AGENTS, "agent"),
+                   metavar="AGENT", help=f"one of {', '.join(AGENTS)} (default: hybrid2)")
     p.add_argument("--preset", default="quick",
-                   help=f"{', '.join(PRESETS)} or a path to a JSON config")
-    p.add_argument("--seeds", type=int, default=None, help="number of seeds trained side by side")
-    p.add_argument("--seed", type=int, default=None,
+                   help=f"{', '.join(PRESETS)} or a path to a JSON config (default: quick)")
+    p.add_argument("--seeds", type=int_in(1, 1024), default=None,
+                   help="number of seeds trained side by side (the config's num_seeds)")
+    p.add_argument("--seed", type=seed_type(), default=None,
                    help="root seed of the run (default: hybridhrl.evaluate.seeds.train_seed(0))")
-    p.add_argument("--out", default=None, help="output folder (checkpoints, curves, evaluation)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (checkpoints, curves, evaluation); refused when it "
+                        "already holds a run, unless --resume")
     p.add_argument("--resume", action="store_true",
-                   help="continue from --out/state.ckpt (an interrupted run; with a larger "
-                        "--steps, a finished run trains on)")
-    p.add_argument("--steps", type=int, default=None, help="override total_steps (per env)")
-    p.add_argument("--reading", default=None, choices=EXPLORATION_READINGS,
+                   help="continue the run in --out from its state.ckpt (an interrupted run; "
+                        "with a larger --steps, a finished run trains on); starts afresh when "
+                        "--out holds no run yet")
+    p.add_argument("--steps", type=int_in(1, 10**9), default=None,
+                   help="total env steps per env (the config's total_steps)")
+    p.add_argument("--reading", default=None, type=choice_type(EXPLORATION_READINGS, "reading"),
+                   metavar="{" + ",".join(EXPLORATION_READINGS) + "}",
                    help="reading of epsilon in the heuristic exploration")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=JSON",
                    help="override a config field, e.g. --set num_envs=32 "
-                        "--set exploration.eta=0.95 (repeatable)")
+                        "--set exploration.eta=0.95 --set 'env_overrides={\"density\": 30}' "
+                        "(repeatable; values are JSON, bare words are strings)")
     p.add_argument("--no-eval", action="store_true", help="skip the final 500-case evaluation")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--tensorboard", action="store_true",
@@ -44,64 +73,125 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def parse_overrides(items: list[str]) -> dict:
-    """'a.b=1' strings -> nested dict; values are JSON (bare words are strings)."""
+    """'a.b=1' strings -> nested dict; values are JSON (bare words are strings).
+
+    Raises UserError for an item without '=', an empty field name or part, and a field set
+    both as a value and as a group (`--set network=5 --set network.hidden=[8]`)."""
     out: dict = {}
     for item in items:
-        if "=" not in item:
-            raise ValueError(f"--set {item!r} must look like FIELD=VALUE")
-        name, raw = item.split("=", 1)
+        name, eq, raw = item.partition("=")
+        name = name.strip()
+        if not eq or not name:
+            raise UserError(f"--set {item!r} must look like FIELD=VALUE, e.g. --set num_envs=32")
+        parts = name.split(".")
+        if any(not part.strip() for part in parts):
+            raise UserError(f"--set {item!r}: field name {name!r} has an empty part")
         try:
             value = json.loads(raw)
         except json.JSONDecodeError:
             value = raw
         node = out
-        *parents, leaf = name.split(".")
-        for part in parents:
+        for depth, part in enumerate(parts[:-1]):
             node = node.setdefault(part, {})
-        node[leaf] = value
+            if not isinstance(node, dict):
+                raise UserError(f"--set {item!r} conflicts with --set "
+                                f"{'.'.join(parts[:depth + 1])}={json.dumps(node)}")
+        if isinstance(node.get(parts[-1]), dict) and not isinstance(value, dict):
+            raise UserError(f"--set {item!r} conflicts with the --set {name}.<field> given "
+                            "before it")
+        node[parts[-1]] = value
     return out
 
 
+def _own_option_conflicts(over: dict, args) -> None:
+    """UserError for a --set of a field that has its own option."""
+    for field, option in OWN_OPTIONS.items():
+        group, _, leaf = field.rpartition(".")
+        node = over.get(group, {}) if group else over
+        if isinstance(node, dict) and leaf in node:
+            if option in ("--scenario", "--agent"):
+                raise UserError(f"--set {field}: use {option} instead")
+            if getattr(args, option[2:]) is not None:
+                raise UserError(f"--set {field} and {option} both given; give one of them")
+
+
 def build_config(args):
+    """The TrainConfig the arguments ask for (ValueError / UserError naming the field)."""
     from hybridhrl.train.config import load_preset
 
-    if args.agent not in AGENTS:
-        raise ValueError(f"--agent = {args.agent!r} is not allowed; choose one of {list(AGENTS)}")
     over = parse_overrides(args.set)
+    _own_option_conflicts(over, args)
     if args.seeds is not None:
         over["num_seeds"] = args.seeds
     if args.steps is not None:
         over["total_steps"] = args.steps
     if args.reading is not None:
+        if not isinstance(over.get("exploration", {}), dict):
+            raise UserError("--reading conflicts with --set exploration=...")
         over.setdefault("exploration", {})["reading"] = args.reading
-    return load_preset(args.preset, scenario=args.scenario, agent=args.agent, **over)
+    return load_preset(args.preset, scenario=args.scenario.replace("-", "_"), agent=args.agent,
+                       **over)
+
+
+def check_out(out: Path, config, resume: bool) -> None:
+    """UserError unless --out can take this run: a folder (or creatable), not already holding
+    a run unless --resume, and when resuming an intact state.ckpt written for `config`."""
+    from hybridhrl.agents import checkpoint as ckpt
+    from hybridhrl.train.driver import resumable_under
+
+    check_output_dir(out, what="--out folder")
+    present = [name for name in RUN_FILES if (out / name).exists()]
+    if not present:
+        return
+    if not resume:
+        raise UserError(f"--out {str(out)!r} already holds a training run ({', '.join(present)}"
+                        "); pass --resume to continue it, or choose another folder")
+    state = out / "state.ckpt"
+    if not state.is_file():
+        raise UserError(f"--out {str(out)!r} holds a run ({', '.join(present)}) but no "
+                        "state.ckpt to resume from; choose another folder")
+    head = ckpt.read_header(state)  # CheckpointError for a truncated or foreign file
+    if head["kind"] != "train_state":
+        raise UserError(f"{str(state)!r} holds {head['kind']!r}, not a training state")
+    if not resumable_under(head.get("config"), config):
+        raise UserError(f"{str(state)!r} was written for another config (scenario "
+                        f"{head.get('scenario')!r}, agent {head.get('agent')!r}); resume with "
+                        "the same preset and options (--steps may only grow), or use a fresh "
+                        "--out folder")
+
+
+def _check_tensorboard(args) -> None:
+    if not args.tensorboard:
+        return
+    if args.out is None:
+        raise UserError("--tensorboard needs --out (the events go to OUT/tensorboard)")
+    from hybridhrl.train.logs import INSTALL_HINT
+
+    try:
+        import tensorboardX  # noqa: F401
+    except ImportError:
+        raise UserError(f"--tensorboard needs tensorboardX: {INSTALL_HINT}") from None
 
 
 def run(args) -> int:
-    from hybridhrl.agents.checkpoint import CheckpointError
-    from hybridhrl.evaluate.seeds import train_seed
-    from hybridhrl.train.logs import TensorBoardUnavailable
+    if args.resume and args.out is None:
+        raise UserError("--resume needs --out (the run folder to continue)")
+    config = build_config(args)
+    _check_tensorboard(args)
+    out = None if args.out is None else Path(args.out)
+    if out is not None:
+        check_out(out, config, args.resume)
 
-    try:
-        config = build_config(args)
-        if args.seeds is not None and args.seeds < 1:
-            raise ValueError(f"--seeds = {args.seeds} must be >= 1")
-        if args.tensorboard and not args.out:
-            raise ValueError("--tensorboard needs --out (the events go to OUT/tensorboard)")
-    except (ValueError, TypeError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    from hybridhrl.evaluate.seeds import train_seed
     from hybridhrl.train.driver import run_training
 
     seed = train_seed(0) if args.seed is None else args.seed
-    tb_dir = f"{args.out}/tensorboard" if args.tensorboard else None
-    try:
-        summary = run_training(config, args.out, seed=seed, resume=args.resume,
-                               progress=not args.no_progress, final_eval=not args.no_eval,
-                               tensorboard_dir=tb_dir)
-    except (CheckpointError, TensorBoardUnavailable) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    if out is not None:
+        make_dir(out)  # every check passed: only now is anything created
+    tb_dir = out / "tensorboard" if args.tensorboard else None
+    summary = run_training(config, out, seed=seed, resume=args.resume,
+                           progress=not args.no_progress, final_eval=not args.no_eval,
+                           tensorboard_dir=tb_dir)
     print(f"trained {config.agent} on {config.scenario}: {config.num_seeds} seed(s), "
           f"{summary['env_steps_per_seed']} env steps per seed, {summary['wall_s']:.1f} s")
     if summary.get("final_eval"):
@@ -109,8 +199,8 @@ def run(args) -> int:
     if summary.get("final_eval_ensemble"):
         print(f"  ensembles of {config.ensemble_size} seeds: "
               + _metrics_line(summary["final_eval_ensemble"]))
-    if args.out:
-        print(f"  results in {args.out}")
+    if out is not None:
+        print(f"  results in {out}")
     return 0
 
 
@@ -119,13 +209,3 @@ def _metrics_line(fe: dict) -> str:
     keys = ("success", "collision", "off_road", "timeout", "behavior_reward",
             "throttle_reward", "steering_reward", "steps")
     return "  ".join(f"{k} {fe[k]['mean']:.3f}±{fe[k]['std']:.3f}" for k in keys if k in fe)
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="hybridhrl train", description=__doc__.splitlines()[0])
-    add_arguments(p)
-    return run(p.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

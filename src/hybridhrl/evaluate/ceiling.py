@@ -1,6 +1,6 @@
 """How much of the test set can a tuned rule solve at all? (a ceiling for gap-acceptance policies)
 
-    python -m hybridhrl.evaluate.ceiling --scenario left-turn [--density 90] [--episodes 500]
+    hybridhrl ceiling --scenario left-turn [--density 90] [--episodes 500] [--policy P]
 
 Runs the rule with every threshold combination of the tuning grid (`evaluate.tune.GRIDS`) on
 the test cases and reports, besides the best single setting, the share of cases that *some*
@@ -9,34 +9,33 @@ When even that oracle fails on a case, no waiting-then-going policy of the rule'
 finds a safe gap there before the timeout: the traffic, not the decision rule, caps success.
 Go straight also reports the hard cases (the ego's own lane blocked), where a merge is needed.
 
-With `--policy NAME_OR_CHECKPOINT` the policy runs on the same cases and the report says where
-its failures lie: the share of its failed cases that some rule setting solves (failures the
-traffic does not force), its success on the cases no setting solves, and the share of cases
-solved by it or by some setting (a lower bound on what the traffic allows).
+With a `policy` (`--policy NAME_OR_CHECKPOINT`) the policy runs on the same cases and the
+report says where its failures lie: the share of its failed cases that some rule setting
+solves (failures the traffic does not force), its success on the cases no setting solves, and
+the share of cases solved by it or by some setting (a lower bound on what the traffic allows).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
-import sys
+from collections.abc import Callable
 
 import numpy as np
 
 from hybridhrl.agents.rule import RulePolicy, RuleThresholds
 from hybridhrl.env.env import IntersectionEnv
-from hybridhrl.evaluate.policies import env_for, load_policy
+from hybridhrl.evaluate.policies import env_for
 from hybridhrl.evaluate.rollout import SUCCESS, as_dynamic, case_keys, rollout
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
-from hybridhrl.evaluate.sweep import density_params
 from hybridhrl.evaluate.tune import GRIDS, grid_points
 from hybridhrl.scenarios.base import canonical_name
 
 
 def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
-                 seed: int = EVAL_SEED, grid: dict | None = None, policy=None) -> dict:
-    """Success of every grid point and of the per-case oracle over them.
+                 seed: int = EVAL_SEED, grid: dict | None = None, policy=None,
+                 progress: Callable[[int], object] | None = None) -> dict:
+    """Success of every grid point and of the per-case oracle over them; `progress(1)` is
+    called after each rollout (`ceiling_rollouts` of them).
 
     Returns {"points": [{thresholds..., "success"}], "best_single", "best_thresholds",
     "any_success", "hard_any_success" (go straight: own lane blocked; None otherwise),
@@ -55,6 +54,8 @@ def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
         ok = np.asarray(rec.outcome) == SUCCESS
         solved.append(ok)
         points.append({**point, "success": float(ok.mean())})
+        if progress is not None:
+            progress(1)
     # The cases (task facts) are the same for every point: the last record tells them.
     hard = np.asarray(rec.blocked_lane) == np.asarray(rec.start_lane)
     solved = np.stack(solved)  # (points, episodes)
@@ -65,6 +66,8 @@ def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
     if policy is not None:
         rec, _ = rollout(env_for(name, policy), policy, params, keys)  # same cases
         won = np.asarray(rec.outcome) == SUCCESS
+        if progress is not None:
+            progress(1)
         versus = {
             "success": float(won.mean()),
             "failures_rule_solvable": float(any_ok[~won].mean()) if (~won).any() else None,
@@ -82,48 +85,25 @@ def rule_ceiling(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
     }
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hybridhrl.evaluate.ceiling",
-                                 description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scenario", default="left_turn")
-    ap.add_argument("--density", type=float, default=None,
-                    help="traffic density [veh/km/lane] (default: the calibrated one)")
-    ap.add_argument("--episodes", type=int, default=NUM_TEST_CASES)
-    ap.add_argument("--policy", default=None,
-                    help="also place this policy's failures (a name such as 'rule', or a "
-                         "checkpoint / `hybridhrl train --out` folder)")
-    ap.add_argument("--json", action="store_true", help="print the result as JSON")
-    args = ap.parse_args(argv)
-    try:
-        name = canonical_name(args.scenario)
-        if name not in GRIDS:
-            raise ValueError(f"scenario = {args.scenario!r} is not allowed; choose one of "
-                             f"{sorted(GRIDS)}")
-        if args.episodes < 1:
-            raise ValueError(f"--episodes = {args.episodes} must be >= 1")
-        params = None if args.density is None else density_params(name, args.density)
-        policy = None if args.policy is None else load_policy(args.policy, name)
-    except (ValueError, OSError) as err:  # a CheckpointError is a ValueError
-        print(f"ceiling: error: {err}", file=sys.stderr)
-        return 2
-    res = rule_ceiling(name, params, episodes=args.episodes, policy=policy)
-    if args.json:
-        print(json.dumps(res, indent=2))
-        return 0
-    print(f"{name}: best single threshold setting {100 * res['best_single']:.1f} % "
-          f"{res['best_thresholds']}; solved by some setting {100 * res['any_success']:.1f} %")
+def ceiling_rollouts(scenario: str, grid: dict | None = None, with_policy: bool = False) -> int:
+    """How many rollouts `rule_ceiling` runs (its progress total)."""
+    name = canonical_name(scenario)
+    return len(grid_points(GRIDS[name] if grid is None else grid)) + int(with_policy)
+
+
+def format_ceiling(res: dict, policy_label: str | None = None) -> str:
+    """The ceiling result as the lines `hybridhrl ceiling` prints."""
+    lines = [f"{res['scenario']}: best single threshold setting {100 * res['best_single']:.1f} "
+             f"% {res['best_thresholds']}; solved by some setting "
+             f"{100 * res['any_success']:.1f} %"]
     if res["hard_any_success"] is not None:
-        print(f"  own lane blocked ({100 * res['hard_share']:.0f} % of cases): solved by some "
-              f"setting {100 * res['hard_any_success']:.1f} %")
+        lines.append(f"  own lane blocked ({100 * res['hard_share']:.0f} % of cases): solved by "
+                     f"some setting {100 * res['hard_any_success']:.1f} %")
     v = res["policy"]
     if v is not None:
         pct = lambda x: "-" if x is None else f"{100 * x:.1f} %"  # noqa: E731
-        print(f"  {args.policy}: success {pct(v['success'])}; of its failures some setting "
-              f"solves {pct(v['failures_rule_solvable'])}; success where no setting does "
-              f"{pct(v['success_where_unsolved'])}; solved by it or some setting "
-              f"{pct(v['union_success'])}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+        lines.append(f"  {policy_label or 'policy'}: success {pct(v['success'])}; of its "
+                     f"failures some setting solves {pct(v['failures_rule_solvable'])}; "
+                     f"success where no setting does {pct(v['success_where_unsolved'])}; "
+                     f"solved by it or some setting {pct(v['union_success'])}")
+    return "\n".join(lines)

@@ -45,14 +45,34 @@ def policy_names() -> list[str]:
 
 
 def checkpoint_file(name_or_path: str) -> Path | None:
-    """The checkpoint file `name_or_path` names: a .ckpt file, or a `hybridhrl train --out`
-    folder (its policy.ckpt); None for a policy name or anything else."""
+    """The checkpoint file `name_or_path` names: a .ckpt path, any existing file, or a
+    `hybridhrl train --out` folder (its policy.ckpt); None for a policy name or anything
+    else."""
     if name_or_path in POLICIES:
         return None
     p = Path(str(name_or_path))
     if p.is_dir():
         return p / "policy.ckpt"
-    return p if p.suffix == ".ckpt" else None
+    return p if p.suffix == ".ckpt" or p.is_file() else None
+
+
+def checkpoint_scenario(name_or_path: str) -> str | None:
+    """The scenario the checkpoint `name_or_path` was trained on (its header; raises
+    CheckpointError for a bad file); None for a policy name."""
+    path = checkpoint_file(name_or_path)
+    if path is None:
+        return None
+    from hybridhrl.agents.checkpoint import read_header
+
+    return read_header(_existing(path, name_or_path))["scenario"]
+
+
+def _existing(path: Path, name_or_path: str) -> Path:
+    """`path`, or ValueError when a run folder holds no policy checkpoint."""
+    if path.name == "policy.ckpt" and Path(str(name_or_path)).is_dir() and not path.exists():
+        raise ValueError(f"folder {str(name_or_path)!r} holds no policy.ckpt (a `hybridhrl "
+                         "train --out` folder has one once its run has finished)")
+    return path
 
 
 def observation_of(policy) -> str:
@@ -97,11 +117,12 @@ def load_policy(name_or_path: str, scenario: str, ensemble: bool = False,
         raise ValueError(f"unknown policy {name_or_path!r}; choose one of {policy_names()} "
                          "or give a checkpoint (a .ckpt file or a `hybridhrl train --out` "
                          "folder)")
-    from hybridhrl.agents.checkpoint import load_policy_checkpoint
+    from hybridhrl.agents.checkpoint import load_policy_checkpoint, read_header
 
-    policy, header = load_policy_checkpoint(path, seed=0 if train_seed is None else train_seed,
-                                            ensemble=ensemble)
-    if header["scenario"] != name:
-        raise ValueError(f"checkpoint {str(path)!r} was trained on {header['scenario']!r}; "
-                         f"evaluate it with --scenario {header['scenario'].replace('_', '-')}")
+    trained_on = read_header(_existing(path, name_or_path))["scenario"]  # before loading
+    if trained_on != name:
+        raise ValueError(f"checkpoint {str(path)!r} was trained on {trained_on!r}; "
+                         f"evaluate it with --scenario {trained_on.replace('_', '-')}")
+    policy, _ = load_policy_checkpoint(path, seed=0 if train_seed is None else train_seed,
+                                       ensemble=ensemble)
     return policy

@@ -1,58 +1,84 @@
 """Results table over training runs: mean ± spread over seeds, in the paper's column order.
 
-    python -m hybridhrl.evaluate.results runs/lt_hybrid2 runs/gs_hybrid3 [--rule rule.json]
+    hybridhrl results runs/lt_hybrid2 runs/gs_hybrid3 [--eval rule.json]
 
 Each run folder is the `--out` of `hybridhrl train` (its `summary.json` holds the final
-500-case evaluation of every seed); `--rule` adds evaluation JSONs of `hybridhrl evaluate`
-(one policy, no spread). Rows are grouped by scenario; every cell is `mean ± std` over the
-seeds (population std, as in `summary.json`), rates in percent; `wall/seed` is the training
-wall-clock divided by the number of seeds trained side by side. A run trained with
-`ensemble_size` K > 1 adds a row for its seed ensembles: the spread is over the ensembles
-(`seeds` counts them) and the wall-clock is K seeds' (what one ensemble policy costs).
+500-case evaluation of every seed; `run_rows`); `eval_rows` reads evaluation JSONs of
+`hybridhrl evaluate --out` (one policy, no spread). Rows are grouped by scenario; every cell
+is `mean ± std` over the seeds (population std, as in `summary.json`), rates in percent;
+`wall/seed` is the training wall-clock divided by the number of seeds trained side by side.
+A run trained with `ensemble_size` K > 1 adds a row for its seed ensembles: the spread is
+over the ensembles (`seeds` counts them) and the wall-clock is K seeds' (what one ensemble
+policy costs).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from pathlib import Path
 
 from hybridhrl.evaluate.tables import COLUMNS
 
 
+class ResultsError(ValueError):
+    """A run folder or evaluation JSON that cannot be tabulated (the message names it)."""
+
+
 def _load(path: Path) -> dict:
     try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"{path}: not a readable JSON file ({err})") from None
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ResultsError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ResultsError(f"{path}: not a readable JSON file ({err})") from None
+    if not isinstance(doc, dict):
+        raise ResultsError(f"{path}: holds a JSON {type(doc).__name__}, not an object")
+    return doc
+
+
+def _malformed(path, what: str, err: Exception) -> ResultsError:
+    why = f"no {err.args[0]!r}" if isinstance(err, KeyError) else str(err)
+    return ResultsError(f"{path}: not {what} ({why})")
 
 
 def run_rows(folder: str | Path) -> list[dict]:
     """The rows of one training run: its seeds' (`run_row`), then its seed ensembles' when
-    it has them (ensemble_size K > 1)."""
+    it has them (ensemble_size K > 1). ValueError (ResultsError) naming the file when the
+    folder holds no finished, evaluated run."""
     summary = _run_summary(folder)
-    row = _seed_row(summary)
-    ens = summary.get("final_eval_ensemble")
-    if not ens:
-        return [row]
-    k = int(summary["config"].get("ensemble_size", 1))
-    return [row, {**row, "label": f"{row['label']}, ensembles of {k} seeds",
-                  "seeds": row["seeds"] // k, "wall_per_seed": row["wall_per_seed"] * k,
-                  "metrics": _mean_std(ens)}]
+    try:
+        row = _seed_row(summary)
+        ens = summary.get("final_eval_ensemble")
+        if not ens:
+            return [row]
+        k = int(summary["config"].get("ensemble_size", 1))
+        return [row, {**row, "label": f"{row['label']}, ensembles of {k} seeds",
+                      "seeds": row["seeds"] // k, "wall_per_seed": row["wall_per_seed"] * k,
+                      "metrics": _mean_std(ens)}]
+    except (KeyError, TypeError, AttributeError, ValueError, ZeroDivisionError) as err:
+        if isinstance(err, ResultsError):
+            raise
+        raise _malformed(Path(folder) / "summary.json", "a `hybridhrl train` summary",
+                         err) from None
 
 
 def run_row(folder: str | Path) -> dict:
     """One training run: {scenario, label, seeds, wall_per_seed, metrics: {key: (mean, std)}}."""
-    return _seed_row(_run_summary(folder))
+    return run_rows(folder)[0]
 
 
 def _run_summary(folder: str | Path) -> dict:
     """A run's summary.json, refused without a final evaluation."""
-    summary = _load(Path(folder) / "summary.json")
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ResultsError(f"{folder}: no such folder (give `hybridhrl train --out` folders)")
+    if not (folder / "summary.json").is_file():
+        raise ResultsError(f"{folder}/summary.json does not exist (not a `hybridhrl train "
+                           "--out` folder, or the run has not finished)")
+    summary = _load(folder / "summary.json")
     if not summary.get("final_eval"):
-        raise ValueError(f"{Path(folder)}/summary.json has no final_eval (run trained with "
-                         "--no-eval or not finished)")
+        raise ResultsError(f"{folder}/summary.json has no final_eval (run trained with "
+                           "--no-eval or not finished)")
     return summary
 
 
@@ -66,7 +92,7 @@ def _seed_row(summary: dict) -> dict:
     seeds = int(cfg["num_seeds"])
     steps = int(summary.get("steps_per_env", cfg["total_steps"]))
     return {
-        "scenario": cfg["scenario"],
+        "scenario": str(cfg["scenario"]),
         "label": f"{cfg['agent']} ({steps // 1000}k steps/env)",
         "seeds": seeds,
         "wall_per_seed": float(summary["wall_s"]) / seeds,
@@ -76,12 +102,18 @@ def _seed_row(summary: dict) -> dict:
 
 def eval_rows(path: str | Path) -> list[dict]:
     """The rows of an evaluation JSON (`hybridhrl evaluate --out`: one result, or
-    {"results": [...]} for several scenarios), without spread."""
-    doc = _load(Path(path))
-    docs = doc.get("results", [doc])
-    return [{"scenario": d["scenario"], "label": str(d["policy"]), "seeds": 1,
-             "wall_per_seed": None,
-             "metrics": {k: (float(v), 0.0) for k, v in d["metrics"].items()}} for d in docs]
+    {"results": [...]} for several scenarios), without spread; metrics without a value
+    (e.g. time_to_cross when nothing succeeded) are left empty."""
+    path = Path(path)
+    doc = _load(path)
+    try:
+        docs = doc.get("results", [doc])
+        return [{"scenario": str(d["scenario"]), "label": str(d["policy"]), "seeds": 1,
+                 "wall_per_seed": None,
+                 "metrics": {k: (float(v), 0.0) for k, v in d["metrics"].items()
+                             if v is not None}} for d in docs]
+    except (KeyError, TypeError, AttributeError, ValueError) as err:
+        raise _malformed(path, "a `hybridhrl evaluate --out` result", err) from None
 
 
 def _cell(mean_std, kind: str, spread: bool) -> str:
@@ -112,26 +144,3 @@ def markdown(rows: list[dict]) -> str:
             out.append("| " + " | ".join([r["label"], str(r["seeds"])] + cells + [wall]) + " |")
         out.append("")
     return "\n".join(out)
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hybridhrl.evaluate.results",
-                                 description=__doc__.split("\n\n")[0])
-    ap.add_argument("runs", nargs="*", help="training output folders (with summary.json)")
-    ap.add_argument("--rule", action="append", default=[], metavar="JSON",
-                    help="an evaluation JSON of `hybridhrl evaluate` (repeatable)")
-    args = ap.parse_args(argv)
-    if not args.runs and not args.rule:
-        ap.error("give at least one run folder or --rule JSON")
-    try:
-        rows = ([r for p in args.rule for r in eval_rows(p)]
-                + [r for f in args.runs for r in run_rows(f)])
-    except (ValueError, KeyError, TypeError) as err:
-        print(f"results: error: {err}", file=sys.stderr)
-        return 2
-    print(markdown(rows))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

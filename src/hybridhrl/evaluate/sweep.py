@@ -1,19 +1,18 @@
 """Density sweep: rule success (and the other rates) against traffic density.
 
 For each density the thresholds are re-tuned on the tuning seeds (`--tune`, the calibration
-protocol) or kept at the presets, then the rule is evaluated on the test cases:
+protocol) or kept at the presets, then the rule is evaluated on the test cases. From the
+command line:
 
-    python -m hybridhrl.evaluate.sweep --scenario left-turn --densities 30,40,50,60 --tune
+    hybridhrl sweep --scenario left-turn --densities 30,40,50,60 --tune
 
-Prints a table and optionally writes JSON (`--out`): a list of rows with `density`,
-`thresholds` and `metrics` (the stable keys of `evaluate.metrics`).
+`density_sweep` returns rows with `density`, `thresholds` and `metrics` (the stable keys of
+`evaluate.metrics`); `sweep_document` is the JSON that `--out` writes.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
+from collections.abc import Callable
 
 from hybridhrl.agents.rule import thresholds_dict, tuned_thresholds
 from hybridhrl.env.env import IntersectionEnv
@@ -38,25 +37,40 @@ def density_params(scenario: str, density: float, **overrides):
 def density_sweep(scenario: str, densities, *, retune: bool = False,
                   episodes: int = NUM_TEST_CASES, seed: int = EVAL_SEED,
                   tune_episodes: int = NUM_TEST_CASES, tune_seed: int = TUNE_SEED,
-                  progress=None) -> list[dict]:
-    """Rows {density, thresholds, metrics[, tuning_metrics]} for each density."""
+                  progress: Callable[[int], object] | None = None) -> list[dict]:
+    """Rows {density, thresholds, metrics[, tuning_metrics]} for each density; `progress(1)`
+    is called after each rollout over a case set (`sweep_rollouts` of them in all)."""
     name = canonical_name(scenario)
     env = IntersectionEnv(name)
     keys = case_keys(seed, episodes)
     rows = []
-    it = list(densities) if progress is None else progress(list(densities))
-    for d in it:
+    for d in densities:
         params = density_params(name, float(d))
         row = {"density": float(d)}
         if retune:
-            th, tm, _ = tuning.tune(name, params, episodes=tune_episodes, seed=tune_seed)
+            th, tm, _ = tuning.tune(name, params, episodes=tune_episodes, seed=tune_seed,
+                                    progress=progress)
             row["tuning_metrics"] = tm
         else:
             th = tuned_thresholds(name)
         row["thresholds"] = thresholds_dict(th)
         row["metrics"] = tuning.evaluate_thresholds(env, params, keys, th)
+        if progress is not None:
+            progress(1)
         rows.append(row)
     return rows
+
+
+def sweep_rollouts(scenario: str, num_densities: int, retune: bool) -> int:
+    """How many rollouts `density_sweep` runs (its progress total)."""
+    per = 1 + (len(tuning.grid_points(tuning.GRIDS[canonical_name(scenario)])) if retune else 0)
+    return num_densities * per
+
+
+def sweep_document(scenario: str, rows: list[dict], *, episodes: int, seed: int) -> dict:
+    """The JSON document of a sweep: scenario, policy, seed, episodes and the rows."""
+    return {"scenario": canonical_name(scenario), "policy": "rule", "seed": int(seed),
+            "episodes": int(episodes), "rows": rows}
 
 
 def format_sweep(rows) -> str:
@@ -69,39 +83,3 @@ def format_sweep(rows) -> str:
                      f" {100 * m['off_road']:7.1f}% {100 * m['timeout']:7.1f}% "
                      f"{m['return']:8.2f} {m['steps']:6.1f}")
     return "\n".join(lines)
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hybridhrl.evaluate.sweep",
-                                 description="Rule success against traffic density.")
-    ap.add_argument("--scenario", required=True, choices=["left-turn", "go-straight",
-                                                          "left_turn", "go_straight"])
-    ap.add_argument("--densities", required=True, help="comma-separated [veh/km/lane]")
-    ap.add_argument("--tune", action="store_true", help="re-tune the thresholds per density")
-    ap.add_argument("--episodes", type=int, default=NUM_TEST_CASES)
-    ap.add_argument("--seed", type=int, default=EVAL_SEED)
-    ap.add_argument("--out", default=None)
-    args = ap.parse_args(argv)
-    try:
-        densities = [float(v) for v in args.densities.split(",") if v.strip()]
-    except ValueError:
-        print(f"error: --densities = {args.densities!r} must be comma-separated numbers",
-              file=sys.stderr)
-        return 2
-    if not densities or min(densities) < 0 or args.episodes < 1:
-        print("error: need densities >= 0 and --episodes >= 1", file=sys.stderr)
-        return 2
-    from tqdm import tqdm
-
-    rows = density_sweep(args.scenario, densities, retune=args.tune, episodes=args.episodes,
-                         seed=args.seed, progress=lambda xs: tqdm(xs, desc="density"))
-    print(format_sweep(rows))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump({"scenario": canonical_name(args.scenario), "policy": "rule",
-                       "seed": args.seed, "episodes": args.episodes, "rows": rows}, f, indent=2)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

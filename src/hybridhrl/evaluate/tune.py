@@ -2,10 +2,10 @@
 
 As in the paper, the thresholds maximize the mean return (the env's scalar reward summed over
 an episode) over a set of cases; here `episodes` cases from `TUNE_SEED`. The result is written
-as a preset (`hybridhrl/configs/rule_<scenario>.json`) with the command that produced it:
+as a preset (`hybridhrl/configs/rule_<scenario>.json`) with the command that produced it
+(`tune_command`), run from the command line as
 
-    python -m hybridhrl.evaluate.tune --scenario left-turn \
-        --out src/hybridhrl/configs/rule_left_turn.json
+    hybridhrl tune --scenario left-turn --out src/hybridhrl/configs/rule_left_turn.json
 
 The tuned values are also the defaults of `agents.rule.RuleThresholds` (a test keeps the two
 in step), so the rule works without the preset files.
@@ -13,10 +13,10 @@ in step), so the rule works without the preset files.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import itertools
-import sys
+import shlex
+from collections.abc import Callable
 
 from hybridhrl._io import atomic_write_json
 from hybridhrl.agents.rule import RulePolicy, RuleThresholds, thresholds_dict
@@ -60,8 +60,9 @@ def evaluate_thresholds(env, params, keys, thresholds: RuleThresholds) -> dict:
 
 
 def tune(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES, seed: int = TUNE_SEED,
-         grid: dict | None = None, base: RuleThresholds | None = None, progress=None):
-    """Grid search maximizing the mean return.
+         grid: dict | None = None, base: RuleThresholds | None = None,
+         progress: Callable[[int], object] | None = None):
+    """Grid search maximizing the mean return; `progress(1)` is called after each point.
 
     Returns (best RuleThresholds, best metrics, list of (point, metrics) for every point).
     """
@@ -72,18 +73,29 @@ def tune(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES, seed: in
     base = RuleThresholds() if base is None else base
     keys = case_keys(seed, episodes)
     results = []
-    points = grid_points(grid)
-    it = points if progress is None else progress(points)
-    for point in it:
+    for point in grid_points(grid):
         m = evaluate_thresholds(env, params, keys, dataclasses.replace(base, **point))
         results.append((point, m))
+        if progress is not None:
+            progress(1)
     best_point, best_m = max(results, key=lambda pm: pm[1]["return"])
     return dataclasses.replace(base, **best_point), best_m, results
 
 
+def tune_command(scenario: str, *, episodes: int, seed: int, density: float, out) -> str:
+    """The `hybridhrl tune` command line that writes this preset (stored in it)."""
+    return shlex.join(["hybridhrl", "tune", "--scenario", canonical_name(scenario).replace(
+        "_", "-"), "--episodes", str(episodes), "--seed", str(seed), "--density",
+        format(float(density), ".10g"), "--out", str(out)])
+
+
 def write_preset(path, scenario: str, best: RuleThresholds, metrics: dict, *, episodes: int,
-                 seed: int, density: float, command: str, grid: dict) -> None:
-    """Write the tuned thresholds and their provenance as JSON (atomically)."""
+                 seed: int, density: float, grid: dict, command: str | None = None) -> None:
+    """Write the tuned thresholds and their provenance as JSON (atomically); `command`
+    defaults to the `hybridhrl tune` line that reproduces them (`tune_command`)."""
+    if command is None:
+        command = tune_command(scenario, episodes=episodes, seed=seed, density=density,
+                               out=path)
     doc = {
         "format_version": PRESET_VERSION,
         "scenario": canonical_name(scenario),
@@ -95,41 +107,3 @@ def write_preset(path, scenario: str, best: RuleThresholds, metrics: dict, *, ep
         "command": command,
     }
     atomic_write_json(path, doc)
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hybridhrl.evaluate.tune",
-                                 description="Grid-search the rule thresholds on tuning seeds.")
-    ap.add_argument("--scenario", required=True, choices=["left-turn", "go-straight",
-                                                          "left_turn", "go_straight"])
-    ap.add_argument("--episodes", type=int, default=NUM_TEST_CASES)
-    ap.add_argument("--seed", type=int, default=TUNE_SEED)
-    ap.add_argument("--density", type=float, default=None,
-                    help="traffic density [veh/km/lane] (default: the scenario's default)")
-    ap.add_argument("--out", default=None, help="write the preset JSON here")
-    args = ap.parse_args(argv)
-    if args.episodes < 1:
-        print(f"error: --episodes = {args.episodes} must be >= 1", file=sys.stderr)
-        return 2
-    from tqdm import tqdm
-
-    name = canonical_name(args.scenario)
-    over = {} if args.density is None else {"density": args.density}
-    params = default_params(name, **over)
-    best, m, results = tune(name, params, episodes=args.episodes, seed=args.seed,
-                            progress=lambda xs: tqdm(xs, desc=f"tune {name}"))
-    for point, pm in sorted(results, key=lambda r: -r[1]["return"])[:5]:
-        print(point, {k: round(pm[k], 3) for k in ("return", "success", "collision",
-                                                    "timeout")})
-    print("best:", thresholds_dict(best))
-    if args.out:
-        cmd = "python -m hybridhrl.evaluate.tune " + " ".join(
-            argv if argv is not None else sys.argv[1:])
-        write_preset(args.out, name, best, m, episodes=args.episodes, seed=args.seed,
-                     density=float(params.scene.density), command=cmd, grid=GRIDS[name])
-        print("wrote", args.out)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

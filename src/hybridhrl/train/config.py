@@ -15,14 +15,46 @@ import json
 from pathlib import Path
 from typing import Any
 
-from hybridhrl._checks import check_choice, check_range
+from hybridhrl._checks import check_choice, check_int, check_range
 from hybridhrl._io import CONFIG_DIR
 from hybridhrl.agents.names import AGENT_ARCHITECTURE, AGENTS, HEURISTIC_AGENTS
-from hybridhrl.env.params import OBSERVATION_MODES
+from hybridhrl.env.params import OBSERVATION_MODES, default_params
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
+from hybridhrl.train.names import EXPLORATION_READINGS, PRESETS
 
-EXPLORATION_READINGS = ("paper_box", "paper_text")
-PRESETS = ("smoke", "quick", "paper", "paper-conflict", "paper-ensemble")
+SEED_MAX = 2**31 - 1  # PRNG seeds are int32
+
+
+def _numbers(owner: str, name: str, value, low: float, high: float, integer: bool = False,
+             max_len: int = 64) -> tuple:
+    """`value` (a non-empty list of numbers in [low, high], integers when `integer`) as a
+    tuple; ValueError naming `owner.name` otherwise."""
+    kind = "integers" if integer else "numbers"
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__") \
+            or not 1 <= len(value) <= max_len:
+        raise ValueError(f"{owner}.{name} = {value!r} must be a list of 1 to {max_len} {kind} "
+                         f"in [{low}, {high}]")
+    for v in value:
+        if integer:
+            check_int(owner, name, v, int(low), int(high))
+        else:
+            check_range(owner, name, v, low, high)
+    return tuple(int(v) if integer else float(v) for v in value)
+
+
+def _sub_config(owner: str, name: str, value, cls):
+    """`value` as a `cls` (NetworkConfig / ExplorationConfig): an instance, or a dict of its
+    fields; ValueError naming the field for anything else or an unknown key."""
+    if isinstance(value, cls):
+        return value
+    names = sorted(f.name for f in dataclasses.fields(cls))
+    if not isinstance(value, dict):
+        raise ValueError(f"{owner}.{name} = {value!r} must be an object of {cls.__name__} "
+                         f"fields, or set one as {name}.<field>; fields: {names}")
+    bad = sorted(k for k in value if k not in names)
+    if bad:
+        raise ValueError(f"{cls.__name__} has no field {bad[0]!r}; known: {names}")
+    return cls(**value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,14 +78,16 @@ class NetworkConfig:
     lookahead: float = 8.0
 
     def __post_init__(self):
-        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
-        object.__setattr__(self, "lateral_offsets", tuple(float(v) for v in self.lateral_offsets))
-        object.__setattr__(self, "speed_levels", tuple(float(v) for v in self.speed_levels))
-        if not self.hidden or min(self.hidden) < 1:
-            raise ValueError(f"NetworkConfig.hidden = {self.hidden!r} must be positive widths")
-        check_range("NetworkConfig", "throttle_bins", self.throttle_bins, 2, 101)
-        check_range("NetworkConfig", "steer_bins", self.steer_bins, 2, 101)
-        check_range("NetworkConfig", "lookahead", self.lookahead, 0.0, 100.0, low_open=True)
+        o = "NetworkConfig"
+        object.__setattr__(self, "hidden", _numbers(o, "hidden", self.hidden, 1, 65536,
+                                                    integer=True, max_len=16))
+        object.__setattr__(self, "lateral_offsets",
+                           _numbers(o, "lateral_offsets", self.lateral_offsets, -10.0, 10.0))
+        object.__setattr__(self, "speed_levels",
+                           _numbers(o, "speed_levels", self.speed_levels, 0.0, 10.0))
+        check_int(o, "throttle_bins", self.throttle_bins, 2, 101)
+        check_int(o, "steer_bins", self.steer_bins, 2, 101)
+        check_range(o, "lookahead", self.lookahead, 0.0, 100.0, low_open=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,15 +125,15 @@ class ExplorationConfig:
     def __post_init__(self):
         o = "ExplorationConfig"
         check_choice(o, "reading", self.reading, EXPLORATION_READINGS)
-        check_range(o, "period_episodes", self.period_episodes, 1, 10**6)
+        check_int(o, "period_episodes", self.period_episodes, 1, 10**6)
         check_range(o, "eta", self.eta, 0.0, 1.0, low_open=True)
         check_range(o, "eps_min", self.eps_min, 0.0, 1.0)
         for name in ("action_noise", "threshold_noise", "waypoint_noise_lateral",
                      "waypoint_noise_speed"):
-            check_range(o, name, getattr(self, name), 0.0)
+            check_range(o, name, getattr(self, name), 0.0, 100.0)
         check_range(o, "greedy_eps_start", self.greedy_eps_start, 0.0, 1.0)
         check_range(o, "greedy_eps_end", self.greedy_eps_end, 0.0, 1.0)
-        check_range(o, "greedy_decay_steps", self.greedy_decay_steps, 1)
+        check_int(o, "greedy_decay_steps", self.greedy_decay_steps, 1, 10**9)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -194,12 +228,9 @@ class TrainConfig:
                 "updates_per_step": (0, 1000), "target_period": (1, 10**9),
                 "option_hold": (1, 1000), "eval_every": (0, 10**6), "eval_cases": (1, 10**6),
                 "checkpoint_every": (0, 10**6), "ensemble_size": (1, 1024),
-                "snapshot_ensemble": (1, 64)}
+                "snapshot_ensemble": (1, 64), "eval_seed": (0, SEED_MAX)}
         for name, (lo, hi) in ints.items():
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool):
-                raise ValueError(f"{o}.{name} = {v!r} must be an integer in [{lo}, {hi}]")
-            check_range(o, name, v, lo, hi)
+            check_int(o, name, getattr(self, name), lo, hi)
         if self.num_seeds % self.ensemble_size:
             raise ValueError(f"{o}.ensemble_size = {self.ensemble_size} must divide num_seeds "
                              f"= {self.num_seeds} (the seeds are grouped into ensembles)")
@@ -215,14 +246,25 @@ class TrainConfig:
                              f"the run's {self.num_evaluations} periodic evaluations")
         check_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
         check_range(o, "gamma", self.gamma, 0.0, 1.0)
-        check_range(o, "huber_delta", self.huber_delta, 0.0, low_open=True)
+        check_range(o, "huber_delta", self.huber_delta, 0.0, 1e6, low_open=True)
         check_choice(o, "observation", self.observation, OBSERVATION_MODES)
-        check_range(o, "reward_scale", self.reward_scale, 0.0, low_open=True)
-        if isinstance(self.network, dict):
-            object.__setattr__(self, "network", NetworkConfig(**self.network))
-        if isinstance(self.exploration, dict):
-            object.__setattr__(self, "exploration", ExplorationConfig(**self.exploration))
+        check_range(o, "reward_scale", self.reward_scale, 0.0, 1e6, low_open=True)
+        object.__setattr__(self, "network", _sub_config(o, "network", self.network,
+                                                        NetworkConfig))
+        object.__setattr__(self, "exploration", _sub_config(o, "exploration", self.exploration,
+                                                            ExplorationConfig))
+        if not isinstance(self.env_overrides, dict):
+            raise ValueError(f"{o}.env_overrides = {self.env_overrides!r} must be an object of "
+                             'EnvParams fields, e.g. {"density": 30}')
         object.__setattr__(self, "env_overrides", dict(self.env_overrides))
+        self.env_params()  # ValueError naming the EnvParams field for a bad override
+
+    def env_params(self):
+        """The training world's `EnvParams`: the scenario's defaults with `env_overrides`."""
+        try:
+            return default_params(self.scenario, **self.env_overrides)
+        except (TypeError, ValueError) as err:  # unknown or bad field, non-string key
+            raise ValueError(f"TrainConfig.env_overrides: {err}") from None
 
     # Hashable despite the dict field (jit caches key on the config).
     def __hash__(self):
@@ -294,15 +336,12 @@ def from_dict(d: dict) -> TrainConfig:
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = sorted(set(d) - fields)
     if unknown:
-        raise ValueError(f"TrainConfig has no field {unknown[0]!r}; known fields: {sorted(fields)}")
-    d = dict(d)
-    for sub, cls in (("network", NetworkConfig), ("exploration", ExplorationConfig)):
-        if isinstance(d.get(sub), dict):
-            names = {f.name for f in dataclasses.fields(cls)}
-            bad = sorted(set(d[sub]) - names)
-            if bad:
-                raise ValueError(f"{cls.__name__} has no field {bad[0]!r}; known: {sorted(names)}")
-            d[sub] = cls(**d[sub])
+        hint = ""
+        for sub, cls in (("network", NetworkConfig), ("exploration", ExplorationConfig)):
+            if unknown[0] in {f.name for f in dataclasses.fields(cls)}:
+                hint = f" (did you mean {sub}.{unknown[0]}?)"
+        raise ValueError(f"TrainConfig has no field {unknown[0]!r}{hint}; known fields: "
+                         f"{sorted(fields)}")
     return TrainConfig(**d)
 
 
@@ -320,7 +359,20 @@ def _read_preset(name: str, seen: tuple = ()) -> dict:
     path = Path(name) if name.endswith(".json") else preset_path(name)
     if path.resolve() in seen:
         raise ValueError(f"preset {name!r}: its 'base' chain comes back to itself")
-    raw = {k: v for k, v in json.loads(path.read_text()).items() if not k.startswith("_")}
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"preset file {str(path)!r} does not exist; give one of "
+                         f"{list(PRESETS)} or a JSON config file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"preset file {str(path)!r} cannot be read: "
+                         f"{getattr(err, 'strerror', None) or err}") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"preset file {str(path)!r} is not valid JSON: {err}") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"preset file {str(path)!r} holds a JSON {type(doc).__name__}; a "
+                         "preset is an object of TrainConfig fields")
+    raw = {k: v for k, v in doc.items() if not k.startswith("_")}
     base = raw.pop("base", None)
     if base is None:
         return raw
@@ -329,6 +381,14 @@ def _read_preset(name: str, seen: tuple = ()) -> dict:
     if base.endswith(".json") and not Path(base).is_absolute():
         base = str(path.parent / base)
     return _merge(_read_preset(base, (*seen, path.resolve())), raw)
+
+
+def _block(preset: str, key: str, blocks, which: str) -> dict:
+    """Preset `preset`'s `key` block (per_scenario / per_agent) for `which`, checked."""
+    if not isinstance(blocks, dict) or not isinstance(blocks.get(which, {}), dict):
+        raise ValueError(f"preset {preset!r}: {key} must map names to objects of "
+                         f"TrainConfig fields")
+    return blocks.get(which, {})
 
 
 def load_preset(name: str, scenario: str = "left_turn", agent: str = "hybrid2",
@@ -340,8 +400,8 @@ def load_preset(name: str, scenario: str = "left_turn", agent: str = "hybrid2",
     sit at the top or inside a scenario's block (then they apply to that scenario alone)."""
     raw = _read_preset(name)
     scenario = canonical_name(scenario)
-    per_scen = raw.pop("per_scenario", {}).get(scenario, {})
+    per_scen = _block(name, "per_scenario", raw.pop("per_scenario", {}), scenario)
     merged = _merge(raw, per_scen)
-    per_agent = merged.pop("per_agent", {}).get(agent, {})
+    per_agent = _block(name, "per_agent", merged.pop("per_agent", {}), agent)
     merged = _merge(_merge(merged, per_agent), overrides)
     return from_dict({**merged, "scenario": scenario, "agent": agent})

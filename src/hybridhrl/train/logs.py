@@ -20,6 +20,7 @@ from hybridhrl._io import atomic_write_text
 
 INSTALL_HINT = "pip install 'hybridhrl[tensorboard]' (tensorboardX)"
 _NOT_SCALARS = {"chunk", "seed", "steps", "env_steps", "wall_s"}
+_EXPORT_BATCH = 256  # rows per flush when exporting a run
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
@@ -39,7 +40,7 @@ def read_csv(path: Path) -> list[dict]:
     """The rows of a CSV file as dicts of strings ([] when there is no file)."""
     if not Path(path).is_file():
         return []
-    with open(path, newline="") as f:
+    with open(path, newline="", encoding="utf-8") as f:
         return list(csv.DictReader(f))
 
 
@@ -87,19 +88,55 @@ class TensorBoardLog:
             writer.close()
 
 
-def export_run(run_dir, log_dir=None) -> Path:
-    """Write `run_dir/curves.csv` as TensorBoard events (default `run_dir/tensorboard`)."""
-    run_dir = Path(run_dir)
-    curves = run_dir / "curves.csv"
+def curve_rows(run_dir) -> list[dict]:
+    """The rows of `run_dir/curves.csv`, checked: every row has an integer `seed` and
+    `env_steps`, every other cell is empty or a number. ValueError naming the file otherwise."""
+    curves = Path(run_dir) / "curves.csv"
+    if not Path(run_dir).is_dir():
+        raise ValueError(f"run folder {str(run_dir)!r} does not exist")
     if not curves.is_file():
-        raise FileNotFoundError(
-            f"no curves.csv in {str(run_dir)!r} (is it a `train --out` folder?)")
-    rows = read_csv(curves)
-    log_dir = Path(log_dir) if log_dir is not None else run_dir / "tensorboard"
-    num_seeds = 1 + max((int(r["seed"]) for r in rows), default=0)
+        raise ValueError(f"no curves.csv in {str(run_dir)!r} (is it a `hybridhrl train --out` "
+                         "folder?)")
+    try:
+        rows = read_csv(curves)
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise ValueError(f"{str(curves)!r} is not a readable CSV file ({err})") from None
+    if not rows:
+        raise ValueError(f"{str(curves)!r} holds no rows")
+    for i, row in enumerate(rows, start=2):  # line numbers, after the header
+        for column, value in row.items():
+            if column is None or value is None:
+                raise ValueError(f"{str(curves)!r} line {i}: not as many cells as columns")
+            if column in ("seed", "env_steps"):
+                if not value.strip().isdigit():
+                    raise ValueError(f"{str(curves)!r} line {i}: {column} = {value!r} must be "
+                                     "a whole number >= 0")
+            elif column not in _NOT_SCALARS and value != "":
+                try:
+                    float(value)
+                except ValueError:
+                    raise ValueError(f"{str(curves)!r} line {i}: {column} = {value!r} is not "
+                                     "a number") from None
+        if "seed" not in row or "env_steps" not in row:
+            raise ValueError(f"{str(curves)!r} has no 'seed' and 'env_steps' columns (not "
+                             "written by `hybridhrl train`)")
+    return rows
+
+
+def export_run(run_dir, log_dir=None, progress=None) -> Path:
+    """Write `run_dir/curves.csv` as TensorBoard events (default `run_dir/tensorboard`);
+    `progress(n)` is called after every n rows written. The rows are checked (`curve_rows`)
+    before anything is written."""
+    rows = curve_rows(run_dir)
+    log_dir = Path(log_dir) if log_dir is not None else Path(run_dir) / "tensorboard"
+    num_seeds = 1 + max(int(r["seed"]) for r in rows)
     log = TensorBoardLog(log_dir, num_seeds)
     try:
-        log.write(rows)
+        for start in range(0, len(rows), _EXPORT_BATCH):
+            batch = rows[start:start + _EXPORT_BATCH]
+            log.write(batch)
+            if progress is not None:
+                progress(len(batch))
     finally:
         log.close()
     return log_dir

@@ -1,0 +1,69 @@
+"""`hybridhrl ceiling`: how much of the test set some rule threshold setting solves.
+
+    hybridhrl ceiling --scenario left-turn [--density 90] [--episodes 500] [--policy RUN_DIR]
+
+Runs the rule at every point of the tuning grid on the test cases and reports the best single
+setting and the per-case oracle over all settings (`hybridhrl.evaluate.ceiling`); with
+`--policy` also where that policy's failures lie.
+"""
+
+from __future__ import annotations
+
+import json
+
+from hybridhrl.commands import (
+    EPISODES_MAX,
+    UserError,
+    add_scenario_argument,
+    check_density,
+    check_output_file,
+    check_policy,
+    density_type,
+    int_in,
+    progress,
+    seed_type,
+)
+
+
+def add_arguments(parser):
+    add_scenario_argument(parser, allow_both=False, default="left-turn")
+    parser.add_argument("--density", type=density_type(), default=None, metavar="VEH_PER_KM",
+                        help="traffic density [veh/km/lane] (default: the calibrated one)")
+    parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
+                        help="test cases (default: 500)")
+    parser.add_argument("--seed", type=seed_type(), default=None,
+                        help="root seed of the test cases (default: the fixed test seed)")
+    parser.add_argument("--policy", default=None, metavar="NAME",
+                        help="also place this policy's failures: rule, scripted, random, or a "
+                        "checkpoint (RUN_DIR or RUN_DIR/policy.ckpt)")
+    parser.add_argument("--train-seed", type=int_in(0), default=None, metavar="I",
+                        help="with a checkpoint --policy: its training seed I (default: 0)")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    parser.add_argument("--out", default=None, metavar="FILE",
+                        help="also write the result as JSON (.json)")
+
+
+def run(args) -> int:
+    name = args.scenario.replace("-", "_")
+    params = check_density(name, args.density)
+    if args.train_seed is not None and args.policy is None:
+        raise UserError("--train-seed needs --policy (a checkpoint)")
+    policy = None if args.policy is None else check_policy(args.policy, name,
+                                                           train_seed=args.train_seed)
+    out = None if args.out is None else check_output_file(args.out, (".json",))
+
+    from hybridhrl._io import atomic_write_json
+    from hybridhrl.evaluate.ceiling import ceiling_rollouts, format_ceiling, rule_ceiling
+    from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
+
+    episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
+    seed = EVAL_SEED if args.seed is None else args.seed
+    total = ceiling_rollouts(name, with_policy=policy is not None)
+    with progress(total, f"ceiling {args.scenario}", unit="rollout") as bar:
+        res = rule_ceiling(name, params, episodes=episodes, seed=seed, policy=policy,
+                           progress=bar.update)
+    print(json.dumps(res, indent=2) if args.json else format_ceiling(res, args.policy))
+    if out is not None:
+        atomic_write_json(out, res)
+        print(f"wrote {out}")
+    return 0
