@@ -1,6 +1,10 @@
-"""The Gymnasium adapter: API conformance, seeding, vector/single equivalence, bad actions."""
+"""The Gymnasium adapter: API conformance, seeding, vector/single equivalence, bad actions,
+worker processes (fork refused in one line, spawn works)."""
 
 from __future__ import annotations
+
+import functools
+import multiprocessing
 
 import gymnasium as gym
 import numpy as np
@@ -8,7 +12,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import hybridhrl  # noqa: F401  (registers the ids)
-from hybridhrl.env.gym import ACTION_LEVELS, ENV_IDS, HybridHRLEnv, check_actions
+from hybridhrl.env import render
+from hybridhrl.env.gym import ACTION_LEVELS, ENV_IDS, FORK_MESSAGE, HybridHRLEnv, check_actions
 
 IDS = list(ENV_IDS)
 
@@ -76,15 +81,91 @@ def test_info_has_events_and_layer_rewards(envs):
     assert isinstance(reward, float)
 
 
+class _Odd:
+    """An object that is not a number."""
+
+
+BOX_MALFORMED = [
+    (np.array([0.5 + 1j, 0.0]), "complex"),
+    ([0.5 + 0j, 0.0], "complex"),
+    ({"throttle": 0.5, "steer": 0.0}, "must be numbers, not dict"),
+    ("0.5, 0.0", "must be numbers, not str"),
+    (["0.5", "0.0"], "must be numbers; got an array of dtype <U3"),
+    (None, "must be numbers, not NoneType"),
+    (np.array([0.5, 0.0], dtype=object), "dtype object"),
+    ([_Odd(), 0.0], "dtype object"),
+    ([[0.5], [0.0, 0.1]], "ragged"),
+    ([[0.5, 0.0]], "shape"),
+    ([0.5], "shape"),
+    (np.array([True, False]), "booleans"),
+    ([np.inf, 0.0], "NaN or inf"),
+    ([0.0, -np.inf], "NaN or inf"),
+    ([np.nan, 0.0], "NaN or inf"),
+    ([1.5, 0.0], "out of range"),
+    ([0.0, -1.01], "out of range"),
+]
+DISCRETE_MALFORMED = [
+    (1 + 0j, "complex"),
+    ({"option": 1}, "not dict"),
+    ("1", "not str"),
+    (None, "not NoneType"),
+    (True, "booleans"),
+    (np.array([True]), "booleans"),
+    (np.array(1, dtype=object), "dtype object"),
+    ([[0], [0, 1]], "ragged"),
+    ([1], "single integer"),
+    (0.5, "single integer"),
+    (np.inf, "NaN or inf"),
+    (np.nan, "NaN or inf"),
+    (-1, "out of range"),
+    (2, "out of range"),
+]
+
+
+@pytest.mark.parametrize("action, words", BOX_MALFORMED,
+                         ids=[f"box-{i}" for i in range(len(BOX_MALFORMED))])
+def test_malformed_continuous_action_names_the_problem(action, words):
+    space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+    with pytest.raises(ValueError, match=words):
+        check_actions(action, space)
+
+
+@pytest.mark.parametrize("action, words", DISCRETE_MALFORMED,
+                         ids=[f"discrete-{i}" for i in range(len(DISCRETE_MALFORMED))])
+def test_malformed_discrete_action_names_the_problem(action, words):
+    with pytest.raises(ValueError, match=words):
+        check_actions(action, gym.spaces.Discrete(2))
+
+
+def test_malformed_batches_name_the_problem():
+    box = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+    for actions, words in ((np.zeros((3, 2), complex), "complex"),
+                           ([[0.0, 0.0], [0.0]], "ragged"), (np.zeros((3, 2), bool), "booleans"),
+                           ([[0, 0]] * 2 + [None], "not an array of numbers"),
+                           (np.zeros((2, 2)), "shape")):
+        with pytest.raises(ValueError, match=words):
+            check_actions(actions, box, num_envs=3)
+    discrete = gym.spaces.Discrete(2)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        check_actions(np.array([0.0, np.inf, 1.0]), discrete, num_envs=3)
+    with pytest.raises(ValueError, match="dtype object"):
+        check_actions([0, None, 1], discrete, num_envs=3)
+    # Well-formed actions of every accepted kind still pass, converted.
+    np.testing.assert_array_equal(check_actions([1, 0], box), np.array([1, 0], np.float32))
+    assert check_actions(np.float64(1.0), gym.spaces.Discrete(2)) == 1
+    assert check_actions(np.uint8(1), gym.spaces.Discrete(2)).dtype == np.int32
+
+
 @pytest.mark.parametrize("level", ACTION_LEVELS)
 def test_bad_actions_raise_value_error(envs, level):
     env = envs[(IDS[1], level)]
     env.reset(seed=0)
     if level == "continuous":
-        bad = [np.array([1.5, 0.0]), np.array([np.nan, 0.0]), np.zeros(3), np.zeros((2, 2))]
+        bad = [np.array([1.5, 0.0]), np.array([np.nan, 0.0]), np.zeros(3), np.zeros((2, 2)),
+               np.array([0.5j, 0.0]), {"a": 1}, None, "0.5"]
     else:
         n = env.action_space.n
-        bad = [n, -1, 0.5, np.array([0, 1]), np.nan]
+        bad = [n, -1, 0.5, np.array([0, 1]), np.nan, 1j, {"a": 1}, None, "1", True]
     for action in bad:
         with pytest.raises(ValueError):
             env.step(action)
@@ -99,10 +180,31 @@ def test_unknown_level_and_render_mode_rejected():
 
 
 def test_render_rgb_array(envs):
+    """The frame is the scene: grass in the corner, road at the centre, the ego in its colour
+    where it is; the same seed gives the same frame, driving on changes it."""
     env = envs[(IDS[0], "continuous")]
     env.reset(seed=0)
     frame = env.render()
-    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    view = render.DEFAULT_VIEW
+    assert frame.shape == (view.height, view.width, 3) and frame.dtype == np.uint8
+    assert tuple(frame[0, 0]) == render.GRASS
+    assert tuple(frame[view.height // 2, view.width // 2]) == render.ROAD  # the box is empty
+    row, col = render.ego_pixel(env.unwrapped.sim_state)
+    assert tuple(frame[row, col]) == render.EGO
+    assert (frame == np.array(render.EGO, np.uint8)).all(axis=-1).sum() > 50  # a car, not a dot
+    env.reset(seed=0)
+    np.testing.assert_array_equal(env.render(), frame)
+    for _ in range(10):
+        env.step(np.array([1.0, 0.0], np.float32))
+    moved = env.render()
+    assert not np.array_equal(moved, frame)
+    assert tuple(moved[render.ego_pixel(env.unwrapped.sim_state)]) == render.EGO
+
+
+def test_render_without_rgb_array_mode_or_reset_gives_none():
+    env = HybridHRLEnv("left_turn")
+    assert env.render() is None
+    assert HybridHRLEnv("left_turn", render_mode="rgb_array").render() is None  # no reset yet
 
 
 @pytest.mark.parametrize("level", ["continuous", "behavior"])
@@ -203,3 +305,51 @@ def test_check_actions_one_env_is_a_batch_of_one(space):
     for args in ((bad,), (np.asarray(bad)[None], 1)):
         with pytest.raises(ValueError, match="out of range"):
             check_actions(args[0], space, *args[1:])
+
+
+def _reset_within(venv, seconds: float, seed: int = 0):
+    """venv.reset(seed) that gives up after `seconds` (multiprocessing.TimeoutError)."""
+    venv.reset_async(seed=seed)
+    return venv.reset_wait(timeout=seconds)
+
+
+@pytest.mark.filterwarnings("ignore")  # JAX's fork warning, Gymnasium's worker-error logs
+def test_async_vector_env_with_fork_refuses_in_one_line_without_hanging():
+    """A worker forked after JAX started would deadlock in reset(); it refuses instead, the
+    parent gets the RuntimeError, and no worker is left running."""
+    make = functools.partial(HybridHRLEnv, "left_turn", action_level="behavior")
+    venv = gym.vector.AsyncVectorEnv([make, make], context="fork")
+    try:
+        with pytest.raises(RuntimeError) as err:
+            _reset_within(venv, 60.0)
+        assert str(err.value) == FORK_MESSAGE and "\n" not in FORK_MESSAGE
+        assert "context='spawn'" in FORK_MESSAGE and "forkserver" in FORK_MESSAGE
+    finally:
+        venv.close(terminate=True)
+    for process in venv.processes:
+        process.join(timeout=10)
+        assert not process.is_alive()
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore")
+def test_async_vector_env_with_spawn_matches_single_envs(envs):
+    """Spawned workers start JAX afresh: reset and step give the single env's values."""
+    assert "spawn" in multiprocessing.get_all_start_methods()
+    single = envs[(IDS[0], "continuous")]
+    make = functools.partial(HybridHRLEnv, "left_turn", action_level="continuous")
+    venv = gym.vector.AsyncVectorEnv([make, make], context="spawn",
+                                     autoreset_mode="SameStep")
+    actions = np.array([[1.0, 0.0], [0.3, -0.2]], np.float32)
+    try:
+        obs, _ = _reset_within(venv, 120.0, seed=5)
+        venv.step_async(actions)
+        nobs, reward, term, trunc, _ = venv.step_wait(timeout=120.0)
+    finally:
+        venv.close()
+    for i in range(2):  # sub-env i is seeded 5 + i
+        o, _ = single.reset(seed=5 + i)
+        np.testing.assert_allclose(obs[i], o, rtol=1e-6, atol=1e-6)
+        o, r, te, tr, _ = single.step(actions[i])
+        np.testing.assert_allclose(nobs[i], o, rtol=1e-5, atol=1e-5)
+        assert reward[i] == pytest.approx(r, abs=1e-4) and (term[i], trunc[i]) == (te, tr)

@@ -50,7 +50,7 @@ class RuleThresholds(eqx.Module):
 
     The defaults are the tuned values of `hybridhrl/configs/rule_left_turn.json` (lt_*) and
     `hybridhrl/configs/rule_go_straight.json` (gs_*), grid-searched for the mean return on the
-    tuning seeds by `python -m hybridhrl.evaluate.tune` at the calibrated densities.
+    tuning seeds by `hybridhrl tune` at the calibrated densities.
     """
 
     lt_time_gap: float = 1.6  # left turn: smallest accepted |arrival-time difference| [s]

@@ -26,9 +26,24 @@ Seeding: `reset(seed=s)` makes PRNGKey(s) the env's key chain; each step splits 
 env gives sub-env i the seed s + i and the same chain, so it matches B single envs step for
 step. The vector env resets finished sub-envs in the same step (Gymnasium's SAME_STEP
 autoreset mode): `info["final_obs"]` and `info["_final_obs"]` hold the last observation.
+
+Actions are checked at the boundary (`check_actions`): anything but real numbers of the
+action space's shape and range (NaN, inf, booleans, complex numbers, strings, None, dicts,
+object or ragged arrays) raises ValueError naming the problem.
+
+Processes: `gymnasium.vector.AsyncVectorEnv(..., context="spawn")` or `"forkserver"` work.
+A process forked after JAX started (`context="fork"`, Linux's default start method before
+Python 3.14) would deadlock in JAX, so an env made there builds without touching JAX and its
+first reset() or step() raises RuntimeError (`FORK_MESSAGE`), which AsyncVectorEnv hands to
+the parent process; the one in-process vector env, `gym.make_vec(...,
+vectorization_mode="vector_entry_point")`, is faster than worker processes anyway.
 """
 
 from __future__ import annotations
+
+import os
+import reprlib
+import warnings
 
 import gymnasium as gym
 import jax
@@ -60,13 +75,75 @@ _LAYER_KEYS = ("reward_behavior", "reward_throttle", "reward_steering")
 _VEC_FLOAT_ROWS = ("reward",) + _INFO_FLOAT_KEYS + _LAYER_KEYS + ("option",)
 _VEC_BOOL_ROWS = ("terminated", "truncated") + _INFO_BOOL_KEYS
 
+FORK_MESSAGE = (
+    "hybridhrl's Gymnasium env cannot run in a process forked after JAX started (JAX is "
+    "multithreaded, a forked copy deadlocks): create the AsyncVectorEnv with "
+    "context='spawn' or context='forkserver', or use the in-process vector env "
+    "gym.make_vec(..., vectorization_mode='vector_entry_point')")
+_forked_after_jax = False  # set in a child forked from a process where JAX had started
+
+
+def _jax_started() -> bool:
+    """Whether this process has initialised a JAX backend (True when it cannot tell)."""
+    try:
+        from jax._src import xla_bridge
+
+        return bool(xla_bridge.backends_are_initialized())
+    except Exception:  # a private API: when it moves, assume the worst
+        return True
+
+
+def _after_fork_in_child() -> None:
+    global _forked_after_jax
+    _forked_after_jax = _forked_after_jax or _jax_started()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def _short(value) -> str:
+    """A short repr for error messages (large batches are elided)."""
+    r = reprlib.Repr()
+    r.maxlist = r.maxtuple = 8
+    r.maxstring = r.maxother = 60
+    if isinstance(value, np.ndarray):
+        return np.array2string(value, threshold=16, separator=", ")
+    return r.repr(value)
+
+
+def _numeric_array(actions, name: str) -> np.ndarray:
+    """`actions` as a numpy array of real numbers (ints or floats); ValueError naming the
+    problem for anything else (None, strings, dicts, booleans, complex, object or ragged)."""
+    if isinstance(actions, (str, bytes, dict, type(None))):
+        raise ValueError(f"{name} {_short(actions)} must be numbers, not "
+                         f"{type(actions).__name__}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # e.g. numpy's ragged-sequence deprecation
+            arr = np.asarray(actions)
+    except (ValueError, TypeError, Warning) as err:
+        raise ValueError(f"{name} {_short(actions)} is not an array of numbers (ragged or "
+                         f"mixed nesting: {err})") from None
+    kind = arr.dtype.kind
+    if kind == "b":
+        raise ValueError(f"{name} {_short(actions)} are booleans; give numbers")
+    if kind == "c":
+        raise ValueError(f"{name} {_short(actions)} are complex numbers; give real numbers")
+    if kind not in "iuf":
+        raise ValueError(f"{name} {_short(actions)} must be numbers; got an array of dtype "
+                         f"{arr.dtype}")
+    return arr
+
 
 def check_actions(actions, space: gym.Space, num_envs: int | None = None) -> np.ndarray:
     """Validated actions as numpy, or ValueError when malformed, NaN or out of range.
 
     One env (`num_envs` None): an action of `space`'s shape. A batch: `num_envs` of them along
     a leading axis. Box actions come back as float32, Discrete ones as int32 (whole floats are
-    accepted as integers). The messages name the first offending sub-env of a batch.
+    accepted as integers). Only real numbers are actions: booleans, complex numbers, strings,
+    None, dicts, object and ragged arrays are refused. The messages name the first offending
+    sub-env of a batch.
     """
     one = num_envs is None
     shape = space.shape if one else (num_envs, *space.shape)
@@ -79,7 +156,7 @@ def check_actions(actions, space: gym.Space, num_envs: int | None = None) -> np.
         return f"actions[{i}] = {arr[i].tolist()}"
 
     if isinstance(space, gym.spaces.Box):
-        arr = np.asarray(actions)
+        arr = _numeric_array(actions, name)
         if arr.dtype.kind != "f":
             arr = arr.astype(np.float64)
         if arr.shape != shape:
@@ -94,12 +171,15 @@ def check_actions(actions, space: gym.Space, num_envs: int | None = None) -> np.
     scalar_int = isinstance(actions, (int, np.integer)) and not isinstance(actions, bool)
     if one and scalar_int and 0 <= actions < space.n:  # the common case, no array work
         return np.int32(actions)
-    arr = np.asarray(actions)
     allowed = f"[0, {space.n - 1}]"
-    whole = arr.dtype.kind == "f" and bool(np.all(np.mod(arr, 1) == 0))  # NaN: not whole
+    arr = _numeric_array(actions, name)
+    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+        raise ValueError(f"{name} {_short(actions)} contains NaN or inf; allowed integers in "
+                         f"{allowed}")
+    whole = arr.dtype.kind == "f" and bool(np.all(np.mod(arr, 1) == 0))
     if arr.shape != shape or not (arr.dtype.kind in "iu" or whole):
         if one:
-            raise ValueError(f"action {actions!r} must be a single integer in {allowed}")
+            raise ValueError(f"action {_short(actions)} must be a single integer in {allowed}")
         raise ValueError(f"actions must be {num_envs} integers in {allowed}, shape {shape}; "
                          f"got shape {arr.shape}, dtype {arr.dtype}")
     ok = (arr >= 0) & (arr < space.n)
@@ -119,13 +199,13 @@ class _Core:
         for name, bins in (("throttle_bins", throttle_bins), ("steering_bins", steering_bins)):
             if not isinstance(bins, int) or bins < 2:
                 raise ValueError(f"{name} = {bins!r} must be an integer >= 2")
+        # Up to the spaces nothing here touches JAX (a forked child may build the env).
         self.env = IntersectionEnv(EnvConfig(scenario=scenario, max_vehicles=max_vehicles,
                                              observation=observation))
         self.scenario = self.env.config.scenario
         self.params = default_params(self.scenario, **params_overrides)
         self.level = action_level
-        self.throttle_values = jnp.linspace(-1.0, 1.0, throttle_bins)
-        self.steering_values = jnp.linspace(-1.0, 1.0, steering_bins)
+        self.num_throttle, self.num_steering = throttle_bins, steering_bins
         self.grid = None
         self.ctrl = None
         if action_level in ("behavior", "waypoint"):
@@ -133,18 +213,28 @@ class _Core:
         if action_level == "waypoint":
             self.grid = waypoint_grid or WaypointGrid()
             self.num_waypoints = num_waypoints(self.grid)
+        self.forked = _forked_after_jax
+        if self.forked:
+            return  # JAX would deadlock here; `usable()` raises at the first reset/step
+        self.throttle_values = jnp.linspace(-1.0, 1.0, throttle_bins)
+        self.steering_values = jnp.linspace(-1.0, 1.0, steering_bins)
         self.reset_fn = jax.jit(self._reset)
         self.step_fn = jax.jit(self._step)
         self.v_reset_fn = jax.jit(jax.vmap(self._reset))
         # The keys and states are replaced every step: donating them lets XLA write in place.
         self.v_step_fn = jax.jit(self._step_batch, donate_argnums=(0, 1))
 
+    def usable(self) -> None:
+        """RuntimeError (FORK_MESSAGE) in a process forked after JAX started."""
+        if self.forked or _forked_after_jax:
+            raise RuntimeError(FORK_MESSAGE)
+
     # ----------------------------------------------------------------- spaces
     def action_space(self) -> gym.Space:
         if self.level == "continuous":
             return gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         if self.level == "discrete":
-            return gym.spaces.Discrete(len(self.throttle_values) * len(self.steering_values))
+            return gym.spaces.Discrete(self.num_throttle * self.num_steering)
         if self.level == "behavior":
             return gym.spaces.Discrete(2)
         return gym.spaces.Discrete(2 * self.num_waypoints)
@@ -159,7 +249,7 @@ class _Core:
         if self.level == "continuous":
             return jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0), jnp.int32(CONSERVATIVE)
         if self.level == "discrete":
-            ns = len(self.steering_values)
+            ns = self.num_steering
             a = jnp.asarray(action, jnp.int32)
             cont = jnp.stack([self.throttle_values[a // ns], self.steering_values[a % ns]])
             return cont, jnp.int32(CONSERVATIVE)
@@ -254,6 +344,7 @@ class HybridHRLEnv(gym.Env):
         return self._state
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._core.usable()
         super().reset(seed=seed)
         if seed is not None or self._key is None:
             chain_seed = seed if seed is not None else int(self.np_random.integers(2**31 - 1))
@@ -262,6 +353,7 @@ class HybridHRLEnv(gym.Env):
         return np.asarray(obs), {}
 
     def step(self, action):
+        self._core.usable()
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         act = check_actions(action, self.action_space)
@@ -302,6 +394,7 @@ class HybridHRLVectorEnv(VectorEnv):
         self._rng = np.random.default_rng()
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        self._core.usable()
         if seed is None:
             seed = int(self._rng.integers(2**31 - 1 - self.num_envs))
         seeds = list(seed) if isinstance(seed, (list, tuple)) else [seed + i for i in
@@ -313,6 +406,7 @@ class HybridHRLVectorEnv(VectorEnv):
         return np.asarray(obs), {}
 
     def step(self, actions):
+        self._core.usable()
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         acts = check_actions(actions, self.single_action_space, self.num_envs)
