@@ -155,20 +155,27 @@ def _first_existing(p: Path) -> Path:
     return q
 
 
+def _why_not_writable(p: Path) -> str | None:
+    """Why the folder `p` cannot be created or written to (None when it can)."""
+    if p.exists() and not p.is_dir():
+        return f"{str(p)!r} is a file, not a folder"
+    base = _first_existing(p)
+    if not base.is_dir():
+        return f"{str(base)!r} is a file, not a folder"
+    if not os.access(base, os.W_OK | os.X_OK):
+        return f"no permission to write in {str(base)!r}"
+    return None
+
+
 def check_output_dir(path, what: str = "output folder") -> Path:
     """`path` as a folder that can be created or written to; UserError if not (a file in
     the way, no write permission). Creates nothing: call `make_dir` once all checks passed."""
     p = Path(path)
     if str(path).strip() == "":
         raise UserError(f"{what} must not be empty")
-    if p.exists() and not p.is_dir():
-        raise UserError(f"cannot create {what} {str(p)!r}: a file of that name exists")
-    base = _first_existing(p)
-    if not base.is_dir():
-        raise UserError(f"cannot create {what} {str(p)!r}: {str(base)!r} is a file, not a "
-                        "folder")
-    if not os.access(base, os.W_OK | os.X_OK):
-        raise UserError(f"{what} {str(p)!r} is not writable (no permission in {str(base)!r})")
+    why = _why_not_writable(p)
+    if why:
+        raise UserError(f"cannot create {what} {str(p)!r}: {why}")
     return p
 
 
@@ -180,9 +187,11 @@ def check_output_file(path, suffixes: tuple[str, ...], what: str = "output file"
         raise UserError(f"{what} {str(p)!r} must end in {' or '.join(suffixes)}")
     if p.is_dir():
         raise UserError(f"{what} {str(p)!r} is a folder")
-    check_output_dir(p.parent if str(p.parent) else ".", what=f"folder of {what} {str(p)!r}")
-    if p.exists() and not os.access(p, os.W_OK):
-        raise UserError(f"{what} {str(p)!r} is not writable")
+    why = _why_not_writable(p.parent if str(p.parent) else Path("."))
+    if why is None and p.exists() and not os.access(p, os.W_OK):
+        why = "no permission to overwrite it"
+    if why:
+        raise UserError(f"cannot write {what} {str(p)!r}: {why}")
     return p
 
 

@@ -133,16 +133,17 @@ def build_config(args):
                        **over)
 
 
-def check_out(out: Path, config, resume: bool) -> None:
-    """UserError unless --out can take this run: a folder (or creatable), not already holding
-    a run unless --resume, and when resuming an intact state.ckpt written for `config`."""
+def check_out(path, config, resume: bool) -> Path:
+    """--out as a Path; UserError unless it can take this run: a folder (or creatable), not
+    already holding a run unless --resume, and when resuming an intact state.ckpt written
+    for `config`."""
     from hybridhrl.agents import checkpoint as ckpt
     from hybridhrl.train.driver import resumable_under
 
-    check_output_dir(out, what="--out folder")
+    out = check_output_dir(path, what="--out folder")
     present = [name for name in RUN_FILES if (out / name).exists()]
     if not present:
-        return
+        return out
     if not resume:
         raise UserError(f"--out {str(out)!r} already holds a training run ({', '.join(present)}"
                         "); pass --resume to continue it, or choose another folder")
@@ -158,6 +159,7 @@ def check_out(out: Path, config, resume: bool) -> None:
                         f"{head.get('scenario')!r}, agent {head.get('agent')!r}); resume with "
                         "the same preset and options (--steps may only grow), or use a fresh "
                         "--out folder")
+    return out
 
 
 def _check_tensorboard(args) -> None:
@@ -178,9 +180,7 @@ def run(args) -> int:
         raise UserError("--resume needs --out (the run folder to continue)")
     config = build_config(args)
     _check_tensorboard(args)
-    out = None if args.out is None else Path(args.out)
-    if out is not None:
-        check_out(out, config, args.resume)
+    out = None if args.out is None else check_out(args.out, config, args.resume)
 
     from hybridhrl.evaluate.seeds import train_seed
     from hybridhrl.train.driver import run_training

@@ -15,6 +15,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hybridhrl._checks import check_choice, check_int, check_range
 from hybridhrl._io import CONFIG_DIR
 from hybridhrl.agents.names import AGENT_ARCHITECTURE, AGENTS, HEURISTIC_AGENTS
@@ -23,6 +25,14 @@ from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 from hybridhrl.train.names import EXPLORATION_READINGS, PRESETS
 
 SEED_MAX = 2**31 - 1  # PRNG seeds are int32
+
+
+def _real(owner: str, name: str, value, *args, **kwargs) -> None:
+    """`check_range` for one real number (a list or an array is refused, unlike for
+    EnvParams, whose leaves may be batches)."""
+    if isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim):
+        raise ValueError(f"{owner}.{name} = {value!r} must be a number")
+    check_range(owner, name, value, *args, **kwargs)
 
 
 def _numbers(owner: str, name: str, value, low: float, high: float, integer: bool = False,
@@ -38,7 +48,7 @@ def _numbers(owner: str, name: str, value, low: float, high: float, integer: boo
         if integer:
             check_int(owner, name, v, int(low), int(high))
         else:
-            check_range(owner, name, v, low, high)
+            _real(owner, name, v, low, high)
     return tuple(int(v) if integer else float(v) for v in value)
 
 
@@ -87,7 +97,7 @@ class NetworkConfig:
                            _numbers(o, "speed_levels", self.speed_levels, 0.0, 10.0))
         check_int(o, "throttle_bins", self.throttle_bins, 2, 101)
         check_int(o, "steer_bins", self.steer_bins, 2, 101)
-        check_range(o, "lookahead", self.lookahead, 0.0, 100.0, low_open=True)
+        _real(o, "lookahead", self.lookahead, 0.0, 100.0, low_open=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,13 +136,13 @@ class ExplorationConfig:
         o = "ExplorationConfig"
         check_choice(o, "reading", self.reading, EXPLORATION_READINGS)
         check_int(o, "period_episodes", self.period_episodes, 1, 10**6)
-        check_range(o, "eta", self.eta, 0.0, 1.0, low_open=True)
-        check_range(o, "eps_min", self.eps_min, 0.0, 1.0)
+        _real(o, "eta", self.eta, 0.0, 1.0, low_open=True)
+        _real(o, "eps_min", self.eps_min, 0.0, 1.0)
         for name in ("action_noise", "threshold_noise", "waypoint_noise_lateral",
                      "waypoint_noise_speed"):
-            check_range(o, name, getattr(self, name), 0.0, 100.0)
-        check_range(o, "greedy_eps_start", self.greedy_eps_start, 0.0, 1.0)
-        check_range(o, "greedy_eps_end", self.greedy_eps_end, 0.0, 1.0)
+            _real(o, name, getattr(self, name), 0.0, 100.0)
+        _real(o, "greedy_eps_start", self.greedy_eps_start, 0.0, 1.0)
+        _real(o, "greedy_eps_end", self.greedy_eps_end, 0.0, 1.0)
         check_int(o, "greedy_decay_steps", self.greedy_decay_steps, 1, 10**9)
 
 
@@ -244,11 +254,11 @@ class TrainConfig:
         if 1 < self.snapshot_ensemble > self.num_evaluations:
             raise ValueError(f"{o}.snapshot_ensemble = {self.snapshot_ensemble} is more than "
                              f"the run's {self.num_evaluations} periodic evaluations")
-        check_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
-        check_range(o, "gamma", self.gamma, 0.0, 1.0)
-        check_range(o, "huber_delta", self.huber_delta, 0.0, 1e6, low_open=True)
+        _real(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
+        _real(o, "gamma", self.gamma, 0.0, 1.0)
+        _real(o, "huber_delta", self.huber_delta, 0.0, 1e6, low_open=True)
         check_choice(o, "observation", self.observation, OBSERVATION_MODES)
-        check_range(o, "reward_scale", self.reward_scale, 0.0, 1e6, low_open=True)
+        _real(o, "reward_scale", self.reward_scale, 0.0, 1e6, low_open=True)
         object.__setattr__(self, "network", _sub_config(o, "network", self.network,
                                                         NetworkConfig))
         object.__setattr__(self, "exploration", _sub_config(o, "exploration", self.exploration,
