@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from hybridhrl.env.params import default_params
-from hybridhrl.evaluate.ceiling import main, rule_ceiling
+from hybridhrl.evaluate.ceiling import ceiling_rollouts, format_ceiling, rule_ceiling
 
 
 def test_oracle_is_at_least_every_single_setting():
@@ -16,13 +16,6 @@ def test_oracle_is_at_least_every_single_setting():
     assert max(singles) <= res["any_success"] <= min(1.0, sum(singles))
     assert 0.0 < res["hard_share"] < 1.0 and res["hard_any_success"] is not None
     assert res["best_thresholds"]["gs_gap_ahead"] in (1.0, 10.0)
-
-
-def test_cli_refuses_bad_input(capsys):
-    assert main(["--scenario", "roundabout"]) == 2
-    assert "scenario" in capsys.readouterr().err
-    assert main(["--episodes", "0"]) == 2
-    assert "--episodes" in capsys.readouterr().err
 
 
 def test_a_rule_setting_as_policy_sits_inside_the_oracle():
@@ -47,6 +40,19 @@ def test_a_rule_setting_as_policy_sits_inside_the_oracle():
         assert 0.0 <= v["failures_rule_solvable"] <= 1.0
 
 
-def test_cli_refuses_a_missing_policy(capsys, tmp_path):
-    assert main(["--policy", str(tmp_path / "none.ckpt")]) == 2
-    assert "none.ckpt" in capsys.readouterr().err
+def test_progress_counts_every_rollout_and_the_report_names_the_policy():
+    import dataclasses
+
+    from hybridhrl.agents.rule import RulePolicy, RuleThresholds
+
+    params = default_params("go_straight", max_steps=120)  # as above: no new compile
+    grid = {"gs_gap_ahead": (1.0, 10.0), "gs_gap_behind": (1.0,), "gs_behind_time": (0.0,)}
+    policy = RulePolicy("go_straight", dataclasses.replace(RuleThresholds(), gs_gap_ahead=1.0))
+    ticks = []
+    res = rule_ceiling("go_straight", params, episodes=12, grid=grid, policy=policy,
+                       progress=ticks.append)
+    assert sum(ticks) == ceiling_rollouts("go_straight", grid, with_policy=True) == 3
+    text = format_ceiling(res, "my-rule")
+    assert text.startswith("go_straight: best single threshold setting")
+    assert ("own lane blocked" in text) == (res["hard_any_success"] is not None)
+    assert text.splitlines()[-1].startswith("  my-rule: success")

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 
-from hybridhrl.evaluate.results import main, markdown, run_row, run_rows
+import pytest
+
+from hybridhrl.evaluate.results import eval_rows, markdown, run_row, run_rows
 
 
 def _summary(tmp_path, name="run"):
@@ -29,17 +31,6 @@ def test_run_row_and_markdown(tmp_path):
     assert "| 150 |" in line and "**left_turn**" in text
 
 
-def test_cli_mixes_runs_and_rule_and_refuses_bad_input(tmp_path, capsys):
-    rule = tmp_path / "rule.json"
-    rule.write_text(json.dumps({"results": [
-        {"scenario": "left_turn", "policy": "rule", "metrics": {"success": 0.476}}]}))
-    assert main([str(_summary(tmp_path)), "--rule", str(rule)]) == 0
-    out = capsys.readouterr().out
-    assert "| rule | 1 |" in out and "47.6 |" in out
-    assert main([str(tmp_path / "missing")]) == 2
-    assert "missing/summary.json" in capsys.readouterr().err
-
-
 def test_a_run_with_seed_ensembles_adds_their_row(tmp_path):
     folder = _summary(tmp_path)
     doc = json.loads((folder / "summary.json").read_text())
@@ -52,3 +43,26 @@ def test_a_run_with_seed_ensembles_adds_their_row(tmp_path):
     assert ens["seeds"] == 1 and ens["wall_per_seed"] == 300.0
     line = [ln for ln in markdown([ens]).splitlines() if ln.startswith("| hybrid2")][0]
     assert "| 70.0 |" in line  # one ensemble: no spread
+
+
+def test_eval_rows_leave_metrics_without_a_value_empty(tmp_path):
+    """time_to_cross is None when nothing succeeded: an empty cell, not an error."""
+    path = tmp_path / "e.json"
+    path.write_text(json.dumps({"scenario": "go_straight", "policy": "rule",
+                                "metrics": {"success": 0.0, "time_to_cross": None}}))
+    (row,) = eval_rows(path)
+    assert row["metrics"] == {"success": (0.0, 0.0)}
+
+
+@pytest.mark.parametrize("doc, words", [
+    ([1, 2], "holds a JSON list"),
+    ({"config": {}, "final_eval": {"success": {"mean": 1}}}, "no 'num_seeds'"),
+    ({"final_eval": {"success": {"mean": 1, "std": 0}}}, "no 'config'"),
+    ({"config": {"scenario": "left_turn", "agent": "a", "num_seeds": 0, "total_steps": 1},
+      "wall_s": 1.0, "final_eval": {"success": {"mean": 1, "std": 0}}}, "division by zero"),
+])
+def test_malformed_summaries_are_value_errors_naming_the_file(tmp_path, doc, words):
+    (tmp_path / "summary.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=words) as err:
+        run_rows(tmp_path)
+    assert "summary.json" in str(err.value)

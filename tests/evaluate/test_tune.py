@@ -21,10 +21,17 @@ def test_preset_round_trip(tmp_path):
     th = RuleThresholds(lt_time_gap=1.7, gs_gap_ahead=4.0)
     path = tmp_path / "rule.json"
     tune.write_preset(path, "left-turn", th, {"return": 1.0}, episodes=10, seed=TUNE_SEED,
-                      density=50.0, command="python -m hybridhrl.evaluate.tune ...",
-                      grid={"lt_time_gap": (1.0, 1.7)})
+                      density=50.0, grid={"lt_time_gap": (1.0, 1.7)})
     doc = json.loads(path.read_text())
-    assert doc["scenario"] == "left_turn" and doc["command"].startswith("python -m")
+    # The command that reproduces it (the shipped presets keep their historic strings).
+    assert doc["scenario"] == "left_turn" and doc["command"] == (
+        f"hybridhrl tune --scenario left-turn --episodes 10 --seed {TUNE_SEED} --density 50 "
+        f"--out {path}")
+    tune.write_preset(path, "left-turn", th, {}, episodes=1, seed=1, density=42.25, grid={},
+                      command="given by hand")
+    assert json.loads(path.read_text())["command"] == "given by hand"
+    tune.write_preset(path, "left-turn", th, {"return": 1.0}, episodes=10, seed=TUNE_SEED,
+                      density=50.0, grid={"lt_time_gap": (1.0, 1.7)})
     # Only the scenario's own thresholds are stored; the others keep the code defaults.
     assert doc["thresholds"] == {"lt_time_gap": 1.7}
     assert tuned_thresholds("left_turn", path) == RuleThresholds(lt_time_gap=1.7)
