@@ -91,6 +91,9 @@ MISTAKES = [
     (S + ["--set", 'env_overrides={"nosuch": 1}'], "EnvParams has no field 'nosuch'"),
     (S + ["--set", "env_overrides=5"], "TrainConfig.env_overrides = 5 must be an object"),
     (S + ["--set", "env_overrides.dt=0"], "EnvParams.dt = 0 is out of range"),
+    (S + ["--set", "env_overrides.density=[30, 40]"], "['density'] = [30, 40] must be one"),
+    (S + ["--set", "env_overrides.density=Infinity"], "must be one finite number"),
+    (S + ["--set", "env_overrides.max_steps=1.5"], "['max_steps'] = 1.5 must be an integer"),
     # --out, --resume, --tensorboard
     (S + ["--tensorboard"], "--tensorboard needs --out"),
     (S + ["--resume"], "--resume needs --out"),

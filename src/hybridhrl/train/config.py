@@ -20,7 +20,7 @@ import numpy as np
 from hybridhrl._checks import check_choice, check_int, check_range
 from hybridhrl._io import CONFIG_DIR
 from hybridhrl.agents.names import AGENT_ARCHITECTURE, AGENTS, HEURISTIC_AGENTS
-from hybridhrl.env.params import OBSERVATION_MODES, default_params
+from hybridhrl.env.params import OBSERVATION_MODES, default_params, param_names
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 from hybridhrl.train.names import EXPLORATION_READINGS, PRESETS
 
@@ -270,11 +270,23 @@ class TrainConfig:
         self.env_params()  # ValueError naming the EnvParams field for a bad override
 
     def env_params(self):
-        """The training world's `EnvParams`: the scenario's defaults with `env_overrides`."""
+        """The training world's `EnvParams`: the scenario's defaults with `env_overrides`
+        (each one number: a training world is not a batch of worlds)."""
         try:
-            return default_params(self.scenario, **self.env_overrides)
+            params = default_params(self.scenario, **self.env_overrides)
         except (TypeError, ValueError) as err:  # unknown or bad field, non-string key
             raise ValueError(f"TrainConfig.env_overrides: {err}") from None
+        names = param_names(params)
+        for key, value in self.env_overrides.items():
+            group, field = names[key], key.split(".")[-1]
+            where = {"": params, "idm": params.traffic.idm}.get(group) or getattr(params, group)
+            owner = f"TrainConfig.env_overrides[{key!r}]"
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not np.isfinite(value):
+                raise ValueError(f"{owner} = {value!r} must be one finite number")
+            if isinstance(getattr(type(where), field, None), int) and not isinstance(value, int):
+                raise ValueError(f"{owner} = {value!r} must be an integer")
+        return params
 
     # Hashable despite the dict field (jit caches key on the config).
     def __hash__(self):
