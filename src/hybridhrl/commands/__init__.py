@@ -115,6 +115,15 @@ def choice_type(choices, what: str):
     return parse
 
 
+def add_cases_arguments(parser, *, what: str = "test cases",
+                        seed_default: str = "the fixed test seed") -> None:
+    """--episodes (how many cases, default 500 as in the paper) and --seed (their root seed)."""
+    parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
+                        help=f"number of {what} (default: 500, the paper's)")
+    parser.add_argument("--seed", type=seed_type(), default=None,
+                        help=f"root seed of the {what} (default: {seed_default})")
+
+
 DENSITY_MAX = 200.0  # [veh/km/lane]; one vehicle per 5 m of lane
 
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 import json
 
 from hybridhrl.commands import (
-    EPISODES_MAX,
     UserError,
+    add_cases_arguments,
     add_scenario_argument,
     check_density,
     check_output_file,
@@ -21,7 +21,6 @@ from hybridhrl.commands import (
     density_type,
     int_in,
     progress,
-    seed_type,
 )
 
 
@@ -29,10 +28,7 @@ def add_arguments(parser):
     add_scenario_argument(parser, allow_both=False, default="left-turn")
     parser.add_argument("--density", type=density_type(), default=None, metavar="VEH_PER_KM",
                         help="traffic density [veh/km/lane] (default: the calibrated one)")
-    parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
-                        help="test cases (default: 500)")
-    parser.add_argument("--seed", type=seed_type(), default=None,
-                        help="root seed of the test cases (default: the fixed test seed)")
+    add_cases_arguments(parser)
     parser.add_argument("--policy", default=None, metavar="NAME",
                         help="also place this policy's failures: rule, scripted, random, or a "
                         "checkpoint (RUN_DIR or RUN_DIR/policy.ckpt)")

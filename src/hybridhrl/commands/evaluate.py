@@ -11,14 +11,13 @@ disjoint from tuning and training seeds); `--out` writes the result JSON whose t
 from __future__ import annotations
 
 from hybridhrl.commands import (
-    EPISODES_MAX,
+    add_cases_arguments,
     add_scenario_argument,
     check_output_file,
     check_policy,
     int_in,
     policy_scenarios,
     progress,
-    seed_type,
 )
 
 CHUNK = 100  # episodes per compiled call (drives the progress bar)
@@ -30,10 +29,7 @@ def add_arguments(parser):
                         help="policy: rule (default), scripted, random, or a checkpoint "
                         "(RUN_DIR or RUN_DIR/policy.ckpt from hybridhrl train; with --scenario "
                         "both it runs on the scenario it was trained on)")
-    parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
-                        help="number of test cases (default: 500, the paper's)")
-    parser.add_argument("--seed", type=seed_type(), default=None,
-                        help="evaluation seed (default: the fixed test seed)")
+    add_cases_arguments(parser)
     parser.add_argument("--out", default=None, metavar="FILE",
                         help="write the results as JSON (.json); with --scenario both, one "
                         "document holding a list under 'results'")

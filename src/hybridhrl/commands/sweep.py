@@ -13,13 +13,13 @@ from __future__ import annotations
 from hybridhrl.commands import (
     EPISODES_MAX,
     UserError,
+    add_cases_arguments,
     add_scenario_argument,
     check_density,
     check_output_file,
     densities_type,
     int_in,
     progress,
-    seed_type,
 )
 
 
@@ -29,13 +29,11 @@ def add_arguments(parser):
                         metavar="D", help="densities [veh/km/lane], comma- or space-separated")
     parser.add_argument("--tune", action="store_true",
                         help="re-tune the thresholds at each density on the tuning seeds")
-    parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
-                        help="test cases per density (default: 500)")
-    parser.add_argument("--seed", type=seed_type(), default=None,
-                        help="root seed of the test cases (default: the fixed test seed)")
+    add_cases_arguments(parser)  # at every density
     parser.add_argument("--tune-episodes", type=int_in(1, EPISODES_MAX), default=None,
                         metavar="N", help="with --tune: tuning cases per density (default: 500)")
-    parser.add_argument("--out", default=None, metavar="FILE", help="write the rows as JSON")
+    parser.add_argument("--out", default=None, metavar="FILE",
+                        help="write the rows as JSON (.json)")
 
 
 def run(args) -> int:

@@ -10,24 +10,20 @@ cases). The preset records the `hybridhrl tune` command line that reproduces it.
 from __future__ import annotations
 
 from hybridhrl.commands import (
-    EPISODES_MAX,
     UserError,
+    add_cases_arguments,
     add_scenario_argument,
     check_density,
     check_output_file,
     density_type,
     int_in,
     progress,
-    seed_type,
 )
 
 
 def add_arguments(parser):
     add_scenario_argument(parser, allow_both=False, default=None, required=True)
-    parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
-                        help="tuning cases (default: 500)")
-    parser.add_argument("--seed", type=seed_type(), default=None,
-                        help="root seed of the tuning cases (default: the tuning seed)")
+    add_cases_arguments(parser, what="tuning cases", seed_default="the tuning seed")
     parser.add_argument("--density", type=density_type(), default=None, metavar="VEH_PER_KM",
                         help="traffic density [veh/km/lane] (default: the scenario's calibrated "
                         "one)")

@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import os
 import reprlib
-import warnings
 
 import gymnasium as gym
 import jax
@@ -119,10 +118,8 @@ def _numeric_array(actions, name: str) -> np.ndarray:
         raise ValueError(f"{name} {_short(actions)} must be numbers, not "
                          f"{type(actions).__name__}")
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")  # e.g. numpy's ragged-sequence deprecation
-            arr = np.asarray(actions)
-    except (ValueError, TypeError, Warning) as err:
+        arr = np.asarray(actions)
+    except (ValueError, TypeError) as err:
         raise ValueError(f"{name} {_short(actions)} is not an array of numbers (ragged or "
                          f"mixed nesting: {err})") from None
     kind = arr.dtype.kind
