@@ -318,17 +318,22 @@ def test_async_vector_env_with_fork_refuses_in_one_line_without_hanging():
     """A worker forked after JAX started would deadlock in reset(); it refuses instead, the
     parent gets the RuntimeError, and no worker is left running."""
     make = functools.partial(HybridHRLEnv, "left_turn", action_level="behavior")
-    venv = gym.vector.AsyncVectorEnv([make, make], context="fork")
-    try:
-        with pytest.raises(RuntimeError) as err:
-            _reset_within(venv, 60.0)
-        assert str(err.value) == FORK_MESSAGE and "\n" not in FORK_MESSAGE
-        assert "context='spawn'" in FORK_MESSAGE and "forkserver" in FORK_MESSAGE
-    finally:
-        venv.close(terminate=True)
-    for process in venv.processes:
-        process.join(timeout=10)
-        assert not process.is_alive()
+    venvs = [gym.vector.AsyncVectorEnv([make, make], context="fork")]
+    if multiprocessing.get_context().get_start_method() == "fork":  # Linux before 3.14
+        venvs.append(gym.make_vec(IDS[0], num_envs=2, vectorization_mode="async",
+                                  action_level="behavior"))
+    for venv in venvs:
+        try:
+            with pytest.raises(RuntimeError) as err:
+                _reset_within(venv, 60.0)
+            assert str(err.value) == FORK_MESSAGE
+        finally:
+            venv.close(terminate=True)
+        for process in venv.unwrapped.processes:
+            process.join(timeout=10)
+            assert not process.is_alive()
+    assert "\n" not in FORK_MESSAGE
+    assert "context='spawn'" in FORK_MESSAGE and "forkserver" in FORK_MESSAGE
 
 
 @pytest.mark.slow

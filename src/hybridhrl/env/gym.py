@@ -76,9 +76,10 @@ _VEC_BOOL_ROWS = ("terminated", "truncated") + _INFO_BOOL_KEYS
 
 FORK_MESSAGE = (
     "hybridhrl's Gymnasium env cannot run in a process forked after JAX started (JAX is "
-    "multithreaded, a forked copy deadlocks): create the AsyncVectorEnv with "
-    "context='spawn' or context='forkserver', or use the in-process vector env "
-    "gym.make_vec(..., vectorization_mode='vector_entry_point')")
+    "multithreaded; a forked copy deadlocks): start the workers with spawn or forkserver, "
+    "e.g. AsyncVectorEnv(env_fns, context='spawn') or gym.make_vec(..., "
+    "vectorization_mode='async', vector_kwargs={'context': 'spawn'}), or use the in-process "
+    "vector env (vectorization_mode='vector_entry_point')")
 _forked_after_jax = False  # set in a child forked from a process where JAX had started
 
 
