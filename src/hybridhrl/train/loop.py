@@ -163,7 +163,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
     e = c.exploration
     env = IntersectionEnv(c.scenario, observation=c.observation)
     auto_env = AutoReset(env)
-    params = default_params(c.scenario, **c.env_overrides)
+    params = c.env_params()
     spec = agent_spec(c)
     arch = architecture(spec)
     thresholds = tuned_thresholds(c.scenario)
