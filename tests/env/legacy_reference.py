@@ -4,7 +4,7 @@
 (commit f88561f, the world with instant, oracle-like background drivers). The `LEGACY_WORLD`
 setting of `hybridhrl.env.params` must reproduce it bit for bit; `test_legacy_world.py` checks.
 
-    PYTHONPATH=src python -m tests.env.legacy_reference   # (re)writes the file
+    PYTHONPATH=src python tests/env/legacy_reference.py   # (re)writes the file
 
 Run on today's code it writes the same file again, as long as the legacy setting holds.
 """
@@ -26,10 +26,19 @@ SEEDS = (0, 1, 2, 3, 4, 5)
 STEPS = 150
 
 
+# The scenario defaults when the file was written (f88561f), pinned so that a later
+# recalibration of the densities does not move the reference.
+SCENES = {
+    "left_turn": {"density": 90.0, "min_spacing": 8.0, "entry_gap_mean": 11.0},
+    "go_straight": {"ego_distance_min": 10.0, "ego_distance_max": 40.0, "ego_speed_max": 6.0,
+                    "density": 50.0, "entry_gap_mean": 15.5},
+}
+
+
 def legacy_params(scenario: str):
-    """Default params of `scenario` in the legacy setting (plain defaults before it existed)."""
+    """Params of `scenario` in the legacy world (plain defaults before LEGACY_WORLD existed)."""
     legacy = getattr(params_module, "LEGACY_WORLD", {})
-    return params_module.default_params(scenario, **legacy)
+    return params_module.default_params(scenario, **SCENES[scenario], **legacy)
 
 
 def actions_for(key, steps: int = STEPS):

@@ -87,10 +87,10 @@ def test_every_flat_name_round_trips():
     p2 = replace_params(p, leave_after=40.0, wheelbase=2.8, **{"idm.max_accel": 2.0})
     assert p2.traffic.idm.max_accel == 2.0 and p2.traffic.leave_after == 40.0
     assert p2.ego.wheelbase == 2.8 and p2.ego.max_accel == p.ego.max_accel
-    assert p.traffic.idm.max_accel == 1.5  # the original is untouched
+    assert p.traffic.idm.max_accel == 1.25  # the original is untouched
     # A bare name shared by two groups means the first (the ego's); qualified names pick.
     p3 = replace_params(p, max_accel=4.0, **{"scene.density": 12.0})
-    assert p3.ego.max_accel == 4.0 and p3.traffic.idm.max_accel == 1.5
+    assert p3.ego.max_accel == 4.0 and p3.traffic.idm.max_accel == 1.25
     assert p3.scene.density == 12.0
     with pytest.raises(ValueError, match="twice"):
         replace_params(p, density=1.0, **{"scene.density": 2.0})

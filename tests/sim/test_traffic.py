@@ -8,6 +8,7 @@ import numpy as np
 
 from hybridhrl.sim import idm
 from hybridhrl.sim.bicycle import make_ego
+from hybridhrl.sim.drivers import constant_drivers, pose_history, push_pose
 from hybridhrl.sim.layout import (
     EAST,
     LEFT_TURN,
@@ -24,11 +25,22 @@ from hybridhrl.sim.vehicles import Vehicles
 
 P = TrafficParams()
 GREEN_ALL = jnp.array([GREEN] * 4)
+RED_SOUTH = jnp.array([RED, GREEN, RED, GREEN])
 FAR_EGO = make_ego(500.0, 500.0, 0.0, 0.0)
 DT = 0.1
 
 
-def cars(route, s, speed, v0=12.0, valid=True, held=False, recycle=False):
+def still(ego):
+    """The ego's pose history when it has stood at `ego` for the whole history."""
+    return push_pose(pose_history(make_ego(ego.x, ego.y, ego.heading, 0.0), DT), ego)
+
+
+FAR_SEEN = still(FAR_EGO)
+
+
+def cars(route, s, speed, v0=12.0, valid=True, held=False, recycle=False, drivers=None):
+    """Cars with the centre driver of P.idm, instant reactions and the physical braking limit
+    (`drivers` replaces them)."""
     s = jnp.asarray(s, jnp.float32)
     n = s.shape[0]
     full = lambda v, dt=jnp.float32: jnp.broadcast_to(jnp.asarray(v, dt), (n,))  # noqa: E731
@@ -36,12 +48,16 @@ def cars(route, s, speed, v0=12.0, valid=True, held=False, recycle=False):
         route=full(route, jnp.int32), s=s, speed=full(speed), accel=full(0.0),
         desired_speed=full(v0), length=full(4.5), width=full(1.8), valid=full(valid, bool),
         held=full(held, bool), recycle=full(recycle, bool), entry_gap=full(20.0),
+        driver=constant_drivers(n, P.idm) if drivers is None else drivers,
+        ego_leader=full(False, bool),
     )
 
 
 def run(layout, veh, steps, ego=FAR_EGO, signals=GREEN_ALL, p=P):
+    seen = still(ego)
+
     def body(v, _):
-        v = step_traffic(layout, v, ego, 4.5, 1.8, signals, p, DT)
+        v = step_traffic(layout, v, seen, 4.5, 1.8, signals, p, DT)
         return v, v
 
     return jax.lax.scan(body, veh, None, length=steps)
@@ -88,7 +104,7 @@ def test_platoon_at_equilibrium_keeps_its_speed(layout):
     spacing = float(idm.equilibrium_gap(v, v0, P.idm)) + 4.5
     # The followers sit at the equilibrium gap behind each other; the leader drives free.
     veh = cars(route_id(SOUTH, STRAIGHT_INNER), [50.0 - i * spacing for i in range(4)], v, v0)
-    nxt = step_traffic(layout, veh, FAR_EGO, 4.5, 1.8, GREEN_ALL, P, DT)
+    nxt = step_traffic(layout, veh, FAR_SEEN, 4.5, 1.8, GREEN_ALL, P, DT)
     np.testing.assert_allclose(nxt.accel[1:], 0.0, atol=1e-3)
     assert float(nxt.accel[0]) > 0.0  # the free leader accelerates toward v0
 
@@ -132,19 +148,21 @@ def test_cars_leave_after_their_exit_and_reenter(layout):
     end = float(r.len_entry[rid] + r.len_mid[rid]) + P.leave_after
     veh = cars(rid, [end - 1.0, 0.0 - 100.0], [10.0, 10.0], recycle=True)
     veh = Vehicles(**{**veh.__dict__, "valid": jnp.array([True, False])})
-    nxt = step_traffic(layout, veh, FAR_EGO, 4.5, 1.8, GREEN_ALL, P, DT)
-    nxt = step_traffic(layout, nxt, FAR_EGO, 4.5, 1.8, GREEN_ALL, P, DT)
+    nxt = step_traffic(layout, veh, FAR_SEEN, 4.5, 1.8, GREEN_ALL, P, DT)
+    nxt = step_traffic(layout, nxt, FAR_SEEN, 4.5, 1.8, GREEN_ALL, P, DT)
     assert not bool(nxt.valid[0])
-    back = reenter(jax.random.PRNGKey(0), layout, nxt, P)
+    back = reenter(jax.random.PRNGKey(0), layout, nxt, GREEN_ALL, P)
     # Both slots wait in the same lane: the lower index enters first, its rear bumper at the
     # arm end (the whole car on the map).
     np.testing.assert_array_equal(back.valid, [True, False])
     np.testing.assert_allclose(back.s[0], 0.5 * 4.5)
     # Two waiting slots in one lane: only the first enters in a step.
     veh2 = cars(rid, [0.0, 0.0], [0.0, 0.0], valid=False, recycle=True)
-    once = reenter(jax.random.PRNGKey(1), layout, veh2, P)
+    once = reenter(jax.random.PRNGKey(1), layout, veh2, GREEN_ALL, P)
     np.testing.assert_array_equal(once.valid, [True, False])
-    assert P.entry_speed_min <= float(once.desired_speed[0]) <= P.entry_speed_max
+    d = P.drivers
+    lo, hi = d.desired_speed - d.desired_speed_spread, d.desired_speed + d.desired_speed_spread
+    assert lo <= float(once.desired_speed[0]) <= hi
     assert float(once.entry_gap[0]) >= P.entry_gap_min
 
 
@@ -153,11 +171,38 @@ def test_reentry_waits_for_the_entry_gap(layout):
     veh = cars(rid, [8.0, 0.0], [5.0, 0.0], valid=True, recycle=True)
     veh = Vehicles(**{**veh.__dict__, "valid": jnp.array([True, False]),
                       "entry_gap": jnp.array([20.0, 20.0])})
-    out = reenter(jax.random.PRNGKey(0), layout, veh, P)
+    out = reenter(jax.random.PRNGKey(0), layout, veh, GREEN_ALL, P)
     assert not bool(out.valid[1])  # rear of the car ahead at 5.75 m < 20 m + car length
     veh = Vehicles(**{**veh.__dict__, "s": jnp.array([30.0, 0.0])})
-    out = reenter(jax.random.PRNGKey(0), layout, veh, P)
+    # The world before human drivers: at most at the speed of the car ahead.
+    legacy = TrafficParams(safe_spawn=False)
+    out = reenter(jax.random.PRNGKey(0), layout, veh, GREEN_ALL, legacy)
     assert bool(out.valid[1]) and float(out.speed[1]) <= 5.0
+    # Now: as fast as its stopping distance to the car ahead allows (it is 23.25 m ahead).
+    out = reenter(jax.random.PRNGKey(0), layout, veh, GREEN_ALL, P)
+    d = jax.tree_util.tree_map(lambda a: a[1], out.driver)
+    limit = idm.safe_speed(30.0 - 2.25 - 4.5, 5.0, d.min_gap, d.time_headway, d.comfort_decel)
+    assert bool(out.valid[1]) and float(out.speed[1]) > 5.0
+    np.testing.assert_allclose(out.speed[1], min(float(limit), float(out.desired_speed[1])),
+                               rtol=1e-6)
+
+
+def test_reentry_keeps_the_stopping_distance_to_a_slow_car_and_a_red_line(layout):
+    """A car entering behind a slow car (or before a red light) needs no hard braking."""
+    rid = route_id(SOUTH, STRAIGHT_INNER)
+    for s_ahead, v_ahead, signals in ((30.0, 0.0, GREEN_ALL), (200.0, 0.0, RED_SOUTH)):
+        veh = cars(rid, [s_ahead, 0.0], [v_ahead, 0.0], recycle=True)
+        veh = Vehicles(**{**veh.__dict__, "valid": jnp.array([s_ahead < 100.0, False]),
+                          "held": jnp.array([True, False]),
+                          "recycle": jnp.array([False, True]),
+                          "entry_gap": jnp.array([10.0, 10.0])})
+        for k in range(20):
+            out = reenter(jax.random.PRNGKey(k), layout, veh, signals, P)
+            assert bool(out.valid[1])
+            final, traj = run(layout, out, 200, signals=signals)
+            assert float(np.min(np.asarray(traj.accel[:, 1]))) > -4.0
+            gap = np.asarray(traj.s[:, 0] - traj.s[:, 1]) - 4.5
+            assert s_ahead > 100.0 or np.all(gap > 0.0)
 
 
 def test_vehicles_stay_on_their_route_poses(layout):

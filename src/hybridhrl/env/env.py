@@ -27,9 +27,10 @@ from hybridhrl.env.state import EnvState
 from hybridhrl.scenarios import get_scenario
 from hybridhrl.scenarios.base import uses_conflict_gaps
 from hybridhrl.sim.bicycle import step_bicycle
+from hybridhrl.sim.drivers import pose_history, push_pose
 from hybridhrl.sim.layout import Layout, make_layout
 from hybridhrl.sim.signal import arm_signals
-from hybridhrl.sim.traffic import reenter, step_traffic
+from hybridhrl.sim.traffic import ego_induced_decel, reenter, step_traffic
 from hybridhrl.sim.vehicles import vehicle_poses, vehicle_velocity
 
 ACTION_SIZE = 2
@@ -82,10 +83,11 @@ class IntersectionEnv:
         """Sample an initial scene. Returns (obs (D,), state)."""
         layout = layout_of(params)
         ego, veh, task = self.scenario.init_scene(
-            key, layout, params.scene, params.ego, params.traffic, self.config.max_vehicles
+            key, layout, params.scene, params.ego, params.traffic, self.config.max_vehicles,
+            arm_signals(0.0, params.signal),
         )
         state = EnvState(ego=ego, vehicles=veh, task=task, step=jnp.int32(0),
-                         wait_time=jnp.float32(0.0))
+                         wait_time=jnp.float32(0.0), ego_history=pose_history(ego, params.dt))
         obs, _ = self._observe(layout, state, params)
         return obs, state
 
@@ -94,17 +96,19 @@ class IntersectionEnv:
 
         Returns (obs, state, reward, terminated, truncated, info). `terminated` is collision,
         off-road, success or being stuck; `truncated` is reaching `max_steps` otherwise.
-        `info` holds the event flags (collision, off_road, timeout, success) and the step
-        signals (jerk_long, jerk_lat, lane_deviation, min_ttc, speed, accel, steer).
+        `info` holds the event flags (collision, off_road, timeout, success, forced_brake)
+        and the step signals (jerk_long, jerk_lat, lane_deviation, min_ttc, speed, accel,
+        steer, induced_decel).
         """
         layout = layout_of(params)
         action = jnp.asarray(action, jnp.float32)
         time = state.step.astype(jnp.float32) * params.dt
         signals = arm_signals(time, params.signal)
         ego = step_bicycle(state.ego, action[0], action[1], params.ego, params.dt)
-        veh = step_traffic(layout, state.vehicles, state.ego, params.ego.length, params.ego.width,
+        seen = push_pose(state.ego_history, state.ego)  # index 0: the ego at the step's start
+        veh = step_traffic(layout, state.vehicles, seen, params.ego.length, params.ego.width,
                            signals, params.traffic, params.dt)
-        veh = reenter(key, layout, veh, params.traffic)
+        veh = reenter(key, layout, veh, signals, params.traffic)
         waiting = ego.speed < params.wait_speed
         state = EnvState(
             ego=ego,
@@ -112,8 +116,10 @@ class IntersectionEnv:
             task=state.task,
             step=state.step + 1,
             wait_time=state.wait_time + jnp.where(waiting, params.dt, 0.0),
+            ego_history=seen,
         )
         obs, info = self._observe(layout, state, params)
+        induced = ego_induced_decel(veh)
         collision = info["collision"]
         off_road = info["off_road"] & ~collision
         success = info["success"] & ~collision & ~off_road
@@ -126,6 +132,10 @@ class IntersectionEnv:
             "success": success,
             "timeout": stuck | time_up,
             "stuck": stuck,
+            # A car reacting to the ego braked harder than `hard_brake` (a success that forced
+            # someone into a hard stop is not a safe success), and how hard [m/s^2, >= 0].
+            "forced_brake": induced > params.hard_brake,
+            "induced_decel": induced,
         }
         reward = default_reward(info, params.reward)
         terminated = collision | off_road | success | stuck

@@ -5,16 +5,21 @@ from __future__ import annotations
 import dataclasses
 
 import equinox as eqx
+import jax
+import numpy as np
 
 from hybridhrl._checks import check_choice, check_range
 from hybridhrl.scenarios.base import SCENARIO_NAMES, SceneParams, canonical_name
 from hybridhrl.sim.bicycle import EgoParams
+from hybridhrl.sim.drivers import EGO_HISTORY_STEPS, DriverParams
 from hybridhrl.sim.idm import IDMParams
 from hybridhrl.sim.signal import SignalParams
 from hybridhrl.sim.traffic import TrafficParams
 
 OBSERVATION_MODES = ("paper", "extended", "conflict", "conflict_time")
 MAX_VEHICLE_SLOTS = 64
+LANE_MARGIN = 1.0  # [m] a lane must be this much wider than the widest car: narrower lanes
+# put turning background cars onto their neighbours (overlaps in most episodes at 2.6 m)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,6 +92,7 @@ class EnvParams(eqx.Module):
     wait_speed: float = 0.5  # the ego is waiting below this speed [m/s]
     goal_distance: float = 10.0  # success this far past the intersection box [m]
     goal_heading_tol: float = 0.5  # |heading error| allowed at the goal [rad]
+    hard_brake: float = 4.0  # a car reacting to the ego braking harder is a forced brake [m/s^2]
     ego: EgoParams = EgoParams()
     traffic: TrafficParams = TrafficParams()
     signal: SignalParams = SignalParams()
@@ -104,6 +110,33 @@ class EnvParams(eqx.Module):
         check_range(o, "wait_speed", self.wait_speed, 0.0)
         check_range(o, "goal_distance", self.goal_distance, 0.0)
         check_range(o, "goal_heading_tol", self.goal_heading_tol, 0.0, 3.1416, low_open=True)
+        check_range(o, "hard_brake", self.hard_brake, 0.0, low_open=True)
+        self._check_world()
+
+    def _check_world(self):
+        """Cross-group checks: combinations that make an impossible world."""
+        concrete = _concrete_all(self.dt, self.lane_width, self.ego.width, self.scene,
+                                 self.traffic.idm.min_gap, self.traffic.drivers)
+        if not concrete:
+            return
+        d, sc = self.traffic.drivers, self.scene
+        # Background drivers perceive the ego through a history of EGO_HISTORY_STEPS poses.
+        check_range("DriverParams", "reaction_time + reaction_time_spread",
+                    np.asarray(d.reaction_time) + np.asarray(d.reaction_time_spread), 0.0,
+                    (EGO_HISTORY_STEPS - 1) * np.asarray(self.dt))
+        # Consecutive cars of a chain must not touch, even for the most tolerant driver.
+        smallest_gap = np.asarray(self.traffic.idm.min_gap) - np.asarray(d.min_gap_spread)
+        check_range("SceneParams", "min_spacing", sc.min_spacing,
+                    np.max(np.asarray(sc.vehicle_length) + smallest_gap), low_open=True)
+        widest = np.maximum(np.asarray(sc.vehicle_width), np.asarray(self.ego.width))
+        check_range("EnvParams", "lane_width", self.lane_width, np.max(widest) + LANE_MARGIN,
+                    10.0, low_open=True)
+
+
+def _concrete_all(*trees) -> bool:
+    """Whether no leaf of `trees` is a tracer (checks run only on concrete values)."""
+    leaves = jax.tree_util.tree_leaves(trees)
+    return not any(isinstance(x, jax.core.Tracer) for x in leaves)
 
 
 # Density calibration (hybridhrl.evaluate.sweep, thresholds re-tuned per density on the tuning
@@ -126,6 +159,7 @@ def _sub_structs(params: EnvParams):
         "ego": params.ego,
         "traffic": params.traffic,
         "idm": params.traffic.idm,
+        "drivers": params.traffic.drivers,
         "signal": params.signal,
         "scene": params.scene,
         "reward": params.reward,
@@ -137,7 +171,8 @@ def param_names(params: EnvParams | None = None) -> dict[str, str]:
 
     Each sub-struct field is reachable as `group.field` (e.g. 'idm.max_accel'); the bare name
     also works and means the first group that has it, in the order EnvParams, ego, traffic,
-    idm, signal, scene, reward (so bare 'max_accel' is the ego's; use 'idm.max_accel' for IDM).
+    idm, drivers, signal, scene, reward (so bare 'max_accel' is the ego's; use 'idm.max_accel'
+    for the background drivers' IDM centre).
     """
     params = params or EnvParams()
     names = {f.name: "" for f in dataclasses.fields(params)
@@ -161,7 +196,8 @@ def replace_params(params: EnvParams, **overrides) -> EnvParams:
     if unknown:
         known = sorted(n for n in names if "." not in n)
         raise ValueError(f"EnvParams has no field {unknown[0]!r}; known fields: {known} "
-                         "(or 'group.field', groups ego, traffic, idm, signal, scene, reward)")
+                         "(or 'group.field', groups ego, traffic, idm, drivers, signal, scene, "
+                         "reward)")
     groups: dict[str, dict] = {}
     for key, value in overrides.items():
         field = key.split(".")[-1]
@@ -172,9 +208,40 @@ def replace_params(params: EnvParams, **overrides) -> EnvParams:
     top = groups.pop("", {})
     subs = _sub_structs(params)
     idm_new = dataclasses.replace(subs["idm"], **groups.pop("idm", {}))
-    traffic_new = dataclasses.replace(subs["traffic"], idm=idm_new, **groups.pop("traffic", {}))
+    drivers_new = dataclasses.replace(subs["drivers"], **groups.pop("drivers", {}))
+    traffic_new = dataclasses.replace(subs["traffic"], idm=idm_new, drivers=drivers_new,
+                                      **groups.pop("traffic", {}))
     new_subs = {k: dataclasses.replace(subs[k], **v) for k, v in groups.items()}
     return dataclasses.replace(params, traffic=traffic_new, **new_subs, **top)
+
+
+# The world before human-like drivers (issue 14): background cars react to the ego instantly
+# and brake for it up to the physical limit, every driver has the same IDM constants, nobody
+# yields late, spawns follow the equilibrium-gap rule only and cars start slowing for a turn
+# 15 m before it. `default_params(scenario, **LEGACY_WORLD)` reproduces that world's
+# trajectories bit for bit (tests/env/test_legacy_world.py); densities and the other scene
+# settings are the scenario defaults.
+LEGACY_WORLD = {
+    "idm.max_accel": 1.5,
+    "idm.comfort_decel": 2.0,
+    "idm.max_decel": 8.0,
+    "idm.min_gap": 2.0,
+    "idm.time_headway": 1.5,
+    "idm.delta": 4.0,
+    "drivers.desired_speed": 11.0,
+    "drivers.desired_speed_spread": 3.0,
+    "drivers.time_headway_spread": 0.0,
+    "drivers.min_gap_spread": 0.0,
+    "drivers.max_accel_spread": 0.0,
+    "drivers.comfort_decel_spread": 0.0,
+    "drivers.reaction_time": 0.0,
+    "drivers.reaction_time_spread": 0.0,
+    "drivers.brake_cap": 8.0,
+    "drivers.brake_cap_spread": 0.0,
+    "drivers.late_yield_share": 0.0,
+    "traffic.safe_spawn": False,
+    "traffic.turn_slowdown_distance": 15.0,
+}
 
 
 def default_params(scenario: str = "left_turn", **overrides) -> EnvParams:
@@ -188,7 +255,9 @@ def default_params(scenario: str = "left_turn", **overrides) -> EnvParams:
 __all__ = [
     "EnvConfig",
     "EnvParams",
+    "DriverParams",
     "EgoParams",
+    "LEGACY_WORLD",
     "IDMParams",
     "RewardParams",
     "SceneParams",

@@ -11,11 +11,16 @@ import jax.numpy as jnp
 from hybridhrl._checks import check_choice, check_range
 from hybridhrl.sim import idm
 from hybridhrl.sim.bicycle import EgoParams, EgoState
+from hybridhrl.sim.drivers import Drivers, desired_speed_bounds, draw_drivers
 from hybridhrl.sim.layout import Layout
+from hybridhrl.sim.signal import GREEN
 from hybridhrl.sim.vehicles import Vehicles
 
 NUM_TARGETS = 3
 NO_LANE = -1
+SCENE_DRIVERS = 0x0D20  # fold_in data for the drivers of the initial scene (the scene key's
+# older draws stay untouched)
+ALL_GREEN = (GREEN, GREEN, GREEN, GREEN)  # arm signals when a caller gives none
 CONFLICT_MODES = ("conflict", "conflict_time")  # observations built on Scenario.conflict_gaps
 
 
@@ -29,9 +34,10 @@ class SceneParams(eqx.Module):
     """Randomization of the initial scene (both scenarios read the fields they need)."""
 
     density: float = 40.0  # background vehicles per km per lane [veh/km]
-    min_spacing: float = 10.0  # smallest centre-to-centre spacing of consecutive cars [m]
-    speed_min: float = 8.0  # background desired speed, lower bound [m/s]
-    speed_max: float = 14.0  # background desired speed, upper bound [m/s]
+    # Smallest centre-to-centre spacing of consecutive cars [m]: more than a car length plus
+    # the smallest IDM minimum gap (checked in EnvParams). Desired speeds and the other driver
+    # parameters are drawn from TrafficParams.drivers.
+    min_spacing: float = 10.0
     vehicle_length: float = 4.5  # [m]
     vehicle_width: float = 1.8  # [m]
     ego_distance_min: float = 5.0  # ego front bumper to stop line at reset, lower bound [m]
@@ -48,10 +54,9 @@ class SceneParams(eqx.Module):
     def __check_init__(self):
         o = "SceneParams"
         check_range(o, "density", self.density, 0.0)
-        check_range(o, "min_spacing", self.min_spacing, 1.0)
-        check_range(o, "speed_min", self.speed_min, 0.0, low_open=True)
-        check_range(o, "speed_max", self.speed_max, 0.0, low_open=True)
         check_range(o, "vehicle_length", self.vehicle_length, 0.0, 20.0, low_open=True)
+        check_range(o, "min_spacing", self.min_spacing, _concrete_or(self.vehicle_length, 0.0),
+                    low_open=True)
         check_range(o, "vehicle_width", self.vehicle_width, 0.0, 3.5, low_open=True)
         check_range(o, "ego_distance_min", self.ego_distance_min, 0.0)
         check_range(o, "ego_distance_max", self.ego_distance_max, 0.0)
@@ -62,6 +67,11 @@ class SceneParams(eqx.Module):
             check_range(o, name, getattr(self, name), 0.0, 1.0)
         check_range(o, "ego_clear_behind", self.ego_clear_behind, 0.0)
         check_range(o, "ego_clear_ahead", self.ego_clear_ahead, 0.0)
+
+
+def _concrete_or(value, fallback):
+    """`value` unless it is a tracer (inside jit/vmap), then `fallback`."""
+    return fallback if isinstance(value, jax.core.Tracer) else value
 
 
 class Task(eqx.Module):
@@ -77,8 +87,11 @@ class Scenario(Protocol):
     name: str
 
     def init_scene(
-        self, key, layout: Layout, scene: SceneParams, ego: EgoParams, traffic, num_vehicles: int
-    ) -> tuple[EgoState, Vehicles, Task]: ...
+        self, key, layout: Layout, scene: SceneParams, ego: EgoParams, traffic,
+        num_vehicles: int, signals=ALL_GREEN,
+    ) -> tuple[EgoState, Vehicles, Task]:
+        """The initial scene; `signals` (4,) are the arm signals at t = 0 (spawned cars can
+        stop at a red line)."""
 
     def targets(self, layout: Layout, ego: EgoState, veh: Vehicles, task: Task,
                 observation: str = "paper"): ...
@@ -107,16 +120,50 @@ def spaced_chain(key, num: int, front_s, scene: SceneParams):
     return s, entry_gap
 
 
-def chain_speed_cap(s_chain, length, idm_p):
-    """Highest start speed of each car of a chain (front car first) that IDM can follow with:
-    its bumper gap covers the equilibrium gap s0 + v T, so v <= (gap - s0) / T [m/s].
+def scene_drivers(key, traffic, num: int):
+    """Desired speeds (num,) and `Drivers` of the initial scene's `num` slots.
 
-    The front car gets no cap (inf). Starting every car at its desired speed regardless of the
-    gap puts fast cars a few metres behind slow ones, which no braking limit can resolve.
+    The desired speeds use `key` itself (as before drivers had more than a desired speed);
+    the other quantities a key folded from it.
     """
-    spacing = jnp.concatenate([jnp.full((1,), jnp.inf), s_chain[:-1] - s_chain[1:]])
-    gap = spacing - length
-    return jnp.maximum(gap - idm_p.min_gap, 0.0) / jnp.maximum(idm_p.time_headway, 1e-3)
+    lo, hi = desired_speed_bounds(traffic.drivers)
+    v0 = jax.random.uniform(key, (num,), minval=lo, maxval=hi)
+    return v0, draw_drivers(jax.random.fold_in(key, SCENE_DRIVERS), traffic.drivers,
+                            traffic.idm, num)
+
+
+def _shift(x, k: int, fill):
+    """x moved `k` places back along its last axis, the first `k` entries `fill`."""
+    m = x.shape[-1]
+    head = jnp.full(x.shape[:-1] + (min(k, m),), fill, x.dtype)
+    return jnp.concatenate([head, x[..., :max(m - k, 0)]], axis=-1)
+
+
+def chain_start_speeds(s, v_free, length, driver: Drivers, safe, lanes: int = 2):
+    """Start speeds of cars in `lanes` interleaved chains (slot i follows slot i - lanes in
+    its lane, the first `lanes` slots lead), shape (m,) [m/s].
+
+    Every car starts at most at `v_free` and at a speed its bumper gap to the car ahead can
+    follow with: the equilibrium gap s0 + v T, v <= (gap - s0) / T. With `safe` the gap also
+    covers the difference of the two braking distances at the driver's comfortable
+    deceleration (`idm.safe_speed`), against the car ahead at its own start speed (settled
+    front to back). Without the braking term, fast cars start a few metres behind slow ones
+    and brake at their limit in the first step.
+    """
+    m = s.shape[-1]
+    gap = _shift(s, lanes, jnp.inf) - s - length  # bumper gap to the car ahead [m]
+    # Times the reciprocal: the bits of the shared-constant version (XLA rewrites a division
+    # by a scalar so).
+    legacy = jnp.minimum(v_free, jnp.maximum(gap - driver.min_gap, 0.0)
+                         * (1.0 / jnp.maximum(driver.time_headway, 1e-3)))
+
+    def settle(_, v):
+        v_ahead = _shift(v, lanes, jnp.inf)
+        return jnp.minimum(v_free, idm.safe_speed(gap, v_ahead, driver.min_gap,
+                                                  driver.time_headway, driver.comfort_decel))
+
+    settled = jax.lax.fori_loop(0, -(-m // lanes), settle, v_free)
+    return jnp.where(safe, settled, legacy)
 
 
 def nearest_by(key_values, mask, k: int = NUM_TARGETS):

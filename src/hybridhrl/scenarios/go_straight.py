@@ -11,19 +11,23 @@ follower in the adjacent lane.
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from hybridhrl.scenarios.base import (
+    ALL_GREEN,
     NO_LANE,
     SceneParams,
     Task,
-    chain_speed_cap,
+    chain_start_speeds,
     register,
+    scene_drivers,
     spaced_chain,
 )
 from hybridhrl.sim import idm
 from hybridhrl.sim.bicycle import EgoParams, EgoState, make_ego
+from hybridhrl.sim.drivers import constant_drivers
 from hybridhrl.sim.layout import (
     LEFT_TURN,
     SOUTH,
@@ -35,6 +39,7 @@ from hybridhrl.sim.layout import (
     route_id,
     wrap_angle,
 )
+from hybridhrl.sim.traffic import spawn_speed_limit
 from hybridhrl.sim.vehicles import Vehicles
 
 NORTHBOUND_COS = 0.7  # cos of the largest heading error for a car to count as northbound
@@ -76,7 +81,7 @@ class GoStraight:
     name = "go_straight"
 
     def init_scene(self, key, layout: Layout, scene: SceneParams, ego_p: EgoParams, traffic,
-                   num_vehicles: int):
+                   num_vehicles: int, signals=ALL_GREEN):
         k_lane, k_block, k_d, k_v, k_c0, k_c1, k_speed, k_front = jax.random.split(key, 8)
         start_lane = jax.random.randint(k_lane, (), 0, 2).astype(jnp.int32)
         u = jax.random.uniform(k_block, ())
@@ -119,10 +124,10 @@ class GoStraight:
             s < s_ego + scene.ego_clear_ahead)
         on_map = s >= 0.5 * scene.vehicle_length  # the whole car inside the arm
         flow_valid = on_map & ~behind_blocker & ~near_ego
-        v0 = jax.random.uniform(k_speed, (m,), minval=scene.speed_min, maxval=scene.speed_max)
-        cap0 = chain_speed_cap(s0, scene.vehicle_length, traffic.idm)
-        cap1 = chain_speed_cap(s1, scene.vehicle_length, traffic.idm)
-        cap = jnp.where(lane == 0, cap0[rank], cap1[rank])
+        v0, flow_driver = scene_drivers(k_speed, traffic, m)
+        # The blocker never moves: any driver does.
+        driver = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]),
+                                        constant_drivers(1, traffic.idm), flow_driver)
 
         has_blocker = blocked != NO_LANE
         ones = jnp.ones(n)
@@ -130,7 +135,7 @@ class GoStraight:
             route=jnp.concatenate([blocker_route[None],
                                    route_id(SOUTH, STRAIGHT_INNER) + lane]).astype(jnp.int32),
             s=jnp.concatenate([blocker_s[None], s]),
-            speed=jnp.concatenate([jnp.zeros(1), jnp.minimum(v0, cap)]),
+            speed=jnp.concatenate([jnp.zeros(1), v0]),
             accel=jnp.zeros(n),
             desired_speed=jnp.concatenate([jnp.ones(1), v0]),
             length=ones * scene.vehicle_length,
@@ -139,7 +144,21 @@ class GoStraight:
             held=jnp.concatenate([has_blocker[None], jnp.zeros(m, bool)]),
             recycle=jnp.concatenate([jnp.zeros(1, bool), ~in_blocked]),
             entry_gap=jnp.concatenate([jnp.full(1, scene.min_spacing), gap]),
+            driver=driver,
+            ego_leader=jnp.zeros(n, bool),
         )
+        # Flowing cars start no faster than the road ahead allows: turns, red lines and, in
+        # the ego's lane, the ego itself (a standing leader at reset as far as spawning goes).
+        behind_ego = in_ego_lane & (s < s_ego)
+        ego_gap = s_ego - s - 0.5 * (ego_p.length + scene.vehicle_length)
+        v_ego = idm.safe_speed(ego_gap, ego.speed, flow_driver.min_gap,
+                               flow_driver.time_headway, flow_driver.comfort_decel)
+        v_road = spawn_speed_limit(layout, veh, jnp.asarray(signals), traffic)[1:]
+        v_free = jnp.where(traffic.safe_spawn,
+                           jnp.where(behind_ego, jnp.minimum(v_road, v_ego), v_road), v0)
+        flow_speed = chain_start_speeds(s, v_free, scene.vehicle_length, flow_driver,
+                                        traffic.safe_spawn)
+        veh = eqx.tree_at(lambda v: v.speed, veh, veh.speed.at[1:].set(flow_speed))
         return ego, veh, Task(start_lane=start_lane, blocked_lane=blocked)
 
     def targets(self, layout: Layout, ego: EgoState, veh: Vehicles, task: Task,

@@ -14,17 +14,20 @@ apart centre to centre, so two cars side by side there clear each other by well 
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from hybridhrl.scenarios.base import (
+    ALL_GREEN,
     NO_LANE,
     NUM_TARGETS,
     SceneParams,
     Task,
-    chain_speed_cap,
+    chain_start_speeds,
     nearest_by,
     register,
+    scene_drivers,
     spaced_chain,
     uses_conflict_gaps,
 )
@@ -43,6 +46,7 @@ from hybridhrl.sim.layout import (
     route_id,
     wrap_angle,
 )
+from hybridhrl.sim.traffic import spawn_speed_limit
 from hybridhrl.sim.vehicles import Vehicles
 
 EGO_ROUTE = route_id(SOUTH, LEFT_TURN)
@@ -97,7 +101,7 @@ class LeftTurn:
     name = "left_turn"
 
     def init_scene(self, key, layout: Layout, scene: SceneParams, ego_p: EgoParams, traffic,
-                   num_vehicles: int):
+                   num_vehicles: int, signals=ALL_GREEN):
         k_d, k_v, k_chain0, k_chain1, k_turn, k_speed, k_front = jax.random.split(key, 7)
         w = layout.lane_width
         dist = jax.random.uniform(k_d, (), minval=scene.ego_distance_min,
@@ -122,14 +126,11 @@ class LeftTurn:
         )
         kind = jnp.where(lane == 0, jnp.where(turns, LEFT_TURN, STRAIGHT_INNER),
                          jnp.where(turns, RIGHT_TURN, STRAIGHT_OUTER))
-        v0 = jax.random.uniform(k_speed, (n,), minval=scene.speed_min, maxval=scene.speed_max)
-        cap0 = chain_speed_cap(s0, scene.vehicle_length, traffic.idm)
-        cap1 = chain_speed_cap(s1, scene.vehicle_length, traffic.idm)
-        speed = jnp.minimum(v0, jnp.where(lane == 0, cap0[rank], cap1[rank]))
+        v0, driver = scene_drivers(k_speed, traffic, n)
         veh = Vehicles(
             route=(NORTH * ROUTES_PER_ARM + kind).astype(jnp.int32),
             s=s,
-            speed=speed,
+            speed=v0,
             accel=jnp.zeros(n),
             desired_speed=v0,
             length=jnp.full(n, 1.0) * scene.vehicle_length,
@@ -138,7 +139,13 @@ class LeftTurn:
             held=jnp.zeros(n, bool),
             recycle=jnp.ones(n, bool),
             entry_gap=gap,
+            driver=driver,
+            ego_leader=jnp.zeros(n, bool),
         )
+        v_free = jnp.where(traffic.safe_spawn,
+                           spawn_speed_limit(layout, veh, jnp.asarray(signals), traffic), v0)
+        speed = chain_start_speeds(s, v_free, scene.vehicle_length, driver, traffic.safe_spawn)
+        veh = eqx.tree_at(lambda v: v.speed, veh, speed)
         task = Task(start_lane=jnp.int32(0), blocked_lane=jnp.int32(NO_LANE))
         return ego, veh, task
 

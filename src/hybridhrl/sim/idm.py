@@ -12,7 +12,8 @@ FREE_GAP = 1e4  # [m] gap reported when there is no leader
 
 
 class IDMParams(eqx.Module):
-    """IDM constants shared by all background vehicles."""
+    """IDM constants. Fields may be arrays that broadcast with the speeds (one value per
+    vehicle, see `hybridhrl.sim.drivers.driver_idm`)."""
 
     max_accel: float = 1.5  # a [m/s^2]
     comfort_decel: float = 2.0  # b [m/s^2]
@@ -32,7 +33,9 @@ class IDMParams(eqx.Module):
 
 def desired_gap(v, dv, p: IDMParams):
     """IDM desired gap s*(v, dv) [m]; `dv` = v - v_leader (positive when closing)."""
-    dyn = v * p.time_headway + v * dv / (2.0 * jnp.sqrt(p.max_accel * p.comfort_decel))
+    # Times the reciprocal rather than divided: XLA turns a division by a scalar into this,
+    # so per-vehicle constants give the same bits as shared (scalar) ones.
+    dyn = v * p.time_headway + v * dv * (1.0 / (2.0 * jnp.sqrt(p.max_accel * p.comfort_decel)))
     return p.min_gap + jnp.maximum(dyn, 0.0)
 
 
@@ -44,6 +47,7 @@ def idm_acceleration(v, v0, gap, dv, p: IDMParams):
       v0: desired speed [m/s] (> 0), shape (...).
       gap: bumper-to-bumper gap to the leader [m] (FREE_GAP for none).
       dv: approach rate v - v_leader [m/s].
+      p: IDM constants, scalars or per-vehicle arrays of shape (...).
     """
     free = 1.0 - (v / jnp.maximum(v0, 1e-3)) ** p.delta
     interaction = (desired_gap(v, dv, p) / jnp.maximum(gap, GAP_FLOOR)) ** 2
@@ -67,3 +71,15 @@ def integrate_longitudinal(s, v, acc, dt):
     acc_applied = jnp.where(stops, -v / dt, acc)
     ds = jnp.where(stops, 0.5 * v * dt, v * dt + 0.5 * acc * dt * dt)
     return s + ds, jnp.maximum(v_next, 0.0), acc_applied
+
+
+def safe_speed(gap, v_ahead, min_gap, time_headway, decel):
+    """Highest speed v >= 0 that keeps `gap` >= s0 + v T + (v^2 - v_ahead^2) / (2 b) [m/s].
+
+    The equilibrium gap plus the difference of the two braking distances at `decel`: a car
+    this far behind a leader that brakes to a stop at `decel` stops behind it by s0 + v T
+    without braking harder. `v_ahead` may be inf (no leader, the result is inf).
+    Closed form of the quadratic v^2 / (2 b) + T v - R = 0, R = gap - s0 + v_ahead^2 / (2 b).
+    """
+    room = jnp.maximum(gap - min_gap + v_ahead * v_ahead / (2.0 * decel), 0.0)
+    return decel * (jnp.sqrt(time_headway * time_headway + 2.0 * room / decel) - time_headway)

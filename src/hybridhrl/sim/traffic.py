@@ -2,6 +2,11 @@
 
 All functions act on one scene (vehicle arrays of shape (N,)); batch with `jax.vmap`.
 Pairwise work is an (N, N) array computation, never a Python loop over vehicles.
+
+Each car follows IDM with its own driver's constants (`hybridhrl.sim.drivers`). It sees other
+cars and the stop lines without delay, and the ego one reaction time late (`perceived_ego`);
+braking for the ego is capped at the driver's `brake_cap`, so a cut-in closer than the
+reaction-plus-braking distance ends in a collision.
 """
 
 from __future__ import annotations
@@ -12,36 +17,58 @@ import jax.numpy as jnp
 
 from hybridhrl._checks import check_range
 from hybridhrl.sim import idm
-from hybridhrl.sim.bicycle import EgoState
+from hybridhrl.sim.drivers import (
+    DriverParams,
+    EgoPose,
+    check_spreads,
+    desired_speed_bounds,
+    draw_drivers,
+    driver_idm,
+    perceived_ego,
+)
 from hybridhrl.sim.layout import ROUTES_PER_ARM, Layout, jax_tree_take, project_to_route
 from hybridhrl.sim.signal import GREEN, RED, YELLOW
 from hybridhrl.sim.vehicles import Vehicles
 
 LATERAL_MARGIN = 0.3  # [m] extra lateral clearance when deciding that the ego blocks a route
+REENTRY_DRIVERS = 0x0D21  # fold_in data for the drivers of re-entering cars (the key's older
+# draws, entry gap and desired speed, stay untouched)
 
 
 class TrafficParams(eqx.Module):
     """Numeric knobs of the background-traffic model."""
 
-    idm: idm.IDMParams = idm.IDMParams()
+    # Centres of the drivers' IDM a, b, T, s0 (their spreads are in `drivers`); max_decel is
+    # the physical limit of car following and stop lines, delta the shared exponent.
+    idm: idm.IDMParams = idm.IDMParams(max_accel=1.25, comfort_decel=1.75, time_headway=1.4)
+    drivers: DriverParams = DriverParams()
     turn_lateral_accel: float = 2.5  # lateral acceleration that limits speed in turns [m/s^2]
-    turn_slowdown_distance: float = 15.0  # start slowing this far before a turn [m]
+    # Cars slow down for a turn along the comfortable-braking curve from this far before it
+    # [m]; 100 covers the whole arm, so no car meets the curve already above it.
+    turn_slowdown_distance: float = 100.0
     leave_after: float = 30.0  # a car leaves the scene this far into its exit lane [m]
-    entry_speed_min: float = 8.0  # desired speed of re-entering cars, lower bound [m/s]
-    entry_speed_max: float = 14.0  # desired speed of re-entering cars, upper bound [m/s]
     entry_gap_min: float = 10.0  # re-entry spacing, lower bound [m]
     entry_gap_mean: float = 25.0  # re-entry spacing, mean (min + exponential) [m]
+    # Spawns (initial chains, re-entries) keep each driver's stopping distance to the car
+    # ahead and to a red stop line and respect the turn speed (`spawn_speed_limit`,
+    # `idm.safe_speed`). False: the world before human drivers (issue 14): chains capped at
+    # v <= (gap - s0) / T, re-entry at most at the speed of the car ahead.
+    safe_spawn: bool = True
 
     def __check_init__(self):
-        check_range("TrafficParams", "turn_lateral_accel", self.turn_lateral_accel, 0.0,
-                    low_open=True)
-        check_range("TrafficParams", "leave_after", self.leave_after, 0.0)
-        check_range("TrafficParams", "entry_speed_min", self.entry_speed_min, 0.0, low_open=True)
-        check_range("TrafficParams", "entry_speed_max", self.entry_speed_max,
-                    self.entry_speed_min if not isinstance(self.entry_speed_min, jax.core.Tracer)
-                    else 0.0)
-        check_range("TrafficParams", "entry_gap_min", self.entry_gap_min, 0.0)
-        check_range("TrafficParams", "entry_gap_mean", self.entry_gap_mean, 0.0)
+        o = "TrafficParams"
+        check_range(o, "turn_lateral_accel", self.turn_lateral_accel, 0.0, low_open=True)
+        check_range(o, "turn_slowdown_distance", self.turn_slowdown_distance, 0.0)
+        check_range(o, "leave_after", self.leave_after, 0.0)
+        check_range(o, "entry_gap_min", self.entry_gap_min, 0.0)
+        check_range(o, "entry_gap_mean", self.entry_gap_mean, 0.0)
+        check_spreads(self.idm, self.drivers)
+        cap = self.drivers.brake_cap
+        if not isinstance(cap, jax.core.Tracer) and not isinstance(
+                self.idm.max_decel, jax.core.Tracer):
+            check_range("DriverParams", "brake_cap + brake_cap_spread",
+                        jnp.asarray(cap) + jnp.asarray(self.drivers.brake_cap_spread), 0.0,
+                        self.idm.max_decel)
 
 
 def exit_coordinate(layout: Layout, veh: Vehicles):
@@ -83,8 +110,15 @@ def leader_gaps(layout: Layout, veh: Vehicles):
     return best, lead_speed
 
 
-def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoState, ego_length, ego_width):
-    """Gap and along-route speed of the ego for each vehicle whose route ahead it overlaps.
+def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoPose, ego_length, ego_width,
+                  yield_depth):
+    """Gap and along-route speed of the ego for each vehicle whose path ahead it intrudes into.
+
+    Args:
+      ego: the ego pose as each vehicle perceives it, fields broadcastable to (N,).
+      yield_depth: (N,) how far the ego's box must reach past the car's side into its path
+        before the car treats it as a leader [m]; -LATERAL_MARGIN reacts with that margin
+        before any overlap, a late yielder's depth is `DriverParams.late_yield_depth`.
 
     Returns (gap, ego_speed_along) of shape (N,), gap = FREE_GAP where the ego does not block.
     """
@@ -93,7 +127,7 @@ def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoState, ego_length, ego_
     c, s = jnp.abs(jnp.cos(dh)), jnp.abs(jnp.sin(dh))
     ego_half_across = 0.5 * ego_length * s + 0.5 * ego_width * c
     ego_half_along = 0.5 * ego_length * c + 0.5 * ego_width * s
-    blocks = jnp.abs(lat_e) < ego_half_across + 0.5 * veh.width + LATERAL_MARGIN
+    blocks = jnp.abs(lat_e) < ego_half_across + 0.5 * veh.width - yield_depth
     ahead = s_e > veh.s
     gap = s_e - veh.s - ego_half_along - 0.5 * veh.length
     gap = jnp.where(blocks & ahead, gap, idm.FREE_GAP)
@@ -104,7 +138,7 @@ def stop_line_gap(layout: Layout, veh: Vehicles, signals, comfort_decel):
     """Gap to the own stop line when the signal says stop, else FREE_GAP; shape (N,).
 
     Red: stop if the front bumper has not crossed the line. Yellow: stop only if the car can
-    do so at `comfort_decel`.
+    do so at `comfort_decel` (scalar or per vehicle).
     """
     arm = veh.route // ROUTES_PER_ARM
     light = signals[arm]
@@ -116,27 +150,44 @@ def stop_line_gap(layout: Layout, veh: Vehicles, signals, comfort_decel):
     return jnp.where(must_stop & before & (light != GREEN), jnp.maximum(gap, 0.0), idm.FREE_GAP)
 
 
-def turn_speed_limit(layout: Layout, veh: Vehicles, p: TrafficParams):
-    """Desired speed capped near and inside turns [m/s], shape (N,).
+def turn_speed_cap(layout: Layout, route, s, desired_speed, comfort_decel, p: TrafficParams):
+    """Desired speed capped near and inside turns [m/s], for cars on `route` at `s`.
 
     Inside a turn the cap is v_turn = sqrt(turn_lateral_accel * radius). Within
     `turn_slowdown_distance` before it, the cap is the speed from which a car reaches v_turn
-    at the IDM comfortable deceleration, sqrt(v_turn^2 + 2 b d). A cap that jumps straight to
-    v_turn makes IDM brake at its limit, and the car behind runs into it.
+    at its comfortable deceleration b, sqrt(v_turn^2 + 2 b d). A cap that jumps straight to
+    v_turn (or to the curve, when the distance is short) makes IDM brake at its limit, and the
+    car behind runs into it.
     """
-    r = jax_tree_take(layout.routes, veh.route)
-    to_turn = r.len_entry - veh.s  # distance to the start of the turn [m]
-    near = (to_turn < p.turn_slowdown_distance) & (veh.s < r.len_entry + r.len_mid)
+    r = jax_tree_take(layout.routes, route)
+    to_turn = r.len_entry - s  # distance to the start of the turn [m]
+    near = (to_turn < p.turn_slowdown_distance) & (s < r.len_entry + r.len_mid)
     v_turn = jnp.sqrt(p.turn_lateral_accel * r.radius)
-    v_cap = jnp.sqrt(v_turn**2 + 2.0 * p.idm.comfort_decel * jnp.maximum(to_turn, 0.0))
-    capped = jnp.minimum(veh.desired_speed, v_cap)
-    return jnp.where((r.turn != 0) & near, capped, veh.desired_speed)
+    v_cap = jnp.sqrt(v_turn**2 + 2.0 * comfort_decel * jnp.maximum(to_turn, 0.0))
+    capped = jnp.minimum(desired_speed, v_cap)
+    return jnp.where((r.turn != 0) & near, capped, desired_speed)
+
+
+def turn_speed_limit(layout: Layout, veh: Vehicles, p: TrafficParams):
+    """Each car's desired speed capped for turns (`turn_speed_cap`), shape (N,)."""
+    return turn_speed_cap(layout, veh.route, veh.s, veh.desired_speed,
+                          veh.driver.comfort_decel, p)
+
+
+def spawn_speed_limit(layout: Layout, veh: Vehicles, signals, p: TrafficParams):
+    """Highest speed at which each car may appear where it is [m/s], shape (N,): its desired
+    speed capped for turns, and low enough to stop at a red stop line keeping its stopping
+    distance (`idm.safe_speed` with a standing leader). Cars ahead are not considered."""
+    d = veh.driver
+    gap_s = stop_line_gap(layout, veh, signals, d.comfort_decel)
+    v_line = idm.safe_speed(gap_s, 0.0, d.min_gap, d.time_headway, d.comfort_decel)
+    return jnp.minimum(turn_speed_limit(layout, veh, p), v_line)
 
 
 def step_traffic(
     layout: Layout,
     veh: Vehicles,
-    ego: EgoState,
+    ego_seen: EgoPose,
     ego_length,
     ego_width,
     signals,
@@ -145,31 +196,52 @@ def step_traffic(
 ) -> Vehicles:
     """Advance every valid background vehicle by one IDM step of `dt` [s].
 
-    The leader is the nearest of: another vehicle (`leader_gaps`), the ego when it overlaps the
-    route ahead (`ego_as_leader`), and a stop line on red. Held vehicles stay put.
-    Vehicles that went `leave_after` metres into their exit lane become invalid.
+    Args:
+      ego_seen: the ego's recent poses, fields (H,), index 0 = the ego at the start of this
+        step, index k = k steps earlier (`hybridhrl.sim.drivers.push_pose`). Each car reads
+        the pose of one reaction time ago (`perceived_ego`).
+
+    The leader is the nearest of: another vehicle (`leader_gaps`), the perceived ego when it
+    intrudes into the route ahead (`ego_as_leader`), and a stop line on red. Braking for the
+    ego is capped at the driver's `brake_cap`; the result's `ego_leader` flags the cars that
+    reacted to the ego and `accel` holds what they applied. Held vehicles stay put. Vehicles
+    that went `leave_after` metres into their exit lane become invalid.
     """
+    drv = veh.driver
+    ego = perceived_ego(ego_seen, drv.reaction_time, dt)
+    depth = jnp.where(drv.late_yield, p.drivers.late_yield_depth, -LATERAL_MARGIN)
     gap_v, speed_v = leader_gaps(layout, veh)
-    gap_e, speed_e = ego_as_leader(layout, veh, ego, ego_length, ego_width)
-    gap_s = stop_line_gap(layout, veh, signals, p.idm.comfort_decel)
+    gap_e, speed_e = ego_as_leader(layout, veh, ego, ego_length, ego_width, depth)
+    gap_s = stop_line_gap(layout, veh, signals, drv.comfort_decel)
     gap = jnp.minimum(jnp.minimum(gap_v, gap_e), gap_s)
     lead_speed = jnp.where(gap == gap_v, speed_v, jnp.where(gap == gap_e, speed_e, 0.0))
+    ego_lead = (gap != gap_v) & (gap == gap_e) & (gap_e < idm.FREE_GAP)
     v0 = turn_speed_limit(layout, veh, p)
-    acc = idm.idm_acceleration(veh.speed, v0, gap, veh.speed - lead_speed, p.idm)
+    acc = idm.idm_acceleration(veh.speed, v0, gap, veh.speed - lead_speed,
+                               driver_idm(drv, p.idm))
+    acc = jnp.where(ego_lead, jnp.maximum(acc, -drv.brake_cap), acc)
     acc = jnp.where(veh.held, 0.0, acc)
     s_next, v_next, acc = idm.integrate_longitudinal(veh.s, veh.speed, acc, dt)
     moving = veh.valid & ~veh.held
     gone = exit_coordinate(layout, veh) > p.leave_after
     return eqx.tree_at(
-        lambda v: (v.s, v.speed, v.accel, v.valid),
+        lambda v: (v.s, v.speed, v.accel, v.valid, v.ego_leader),
         veh,
         (
             jnp.where(moving, s_next, veh.s),
             jnp.where(moving, v_next, jnp.where(veh.held, 0.0, veh.speed)),
             jnp.where(moving, acc, 0.0),
             veh.valid & ~(gone & ~veh.held),
+            moving & ego_lead,
         ),
     )
+
+
+def ego_induced_decel(veh: Vehicles):
+    """Hardest braking of a car that reacted to the ego in the last step [m/s^2], >= 0, shape
+    (...); 0 when no car reacted to the ego or none braked."""
+    braking = jnp.where(veh.ego_leader, -veh.accel, 0.0)
+    return jnp.maximum(jnp.max(braking, axis=-1), 0.0)
 
 
 def two_uniforms(key, n: int):
@@ -185,13 +257,16 @@ def two_uniforms(key, n: int):
     return hi, lo
 
 
-def reenter(key, layout: Layout, veh: Vehicles, p: TrafficParams) -> Vehicles:
+def reenter(key, layout: Layout, veh: Vehicles, signals, p: TrafficParams) -> Vehicles:
     """Let recycled empty slots re-enter at their route start when the lane entrance is clear.
 
     A waiting slot enters (with its rear bumper at the arm end, s = length / 2, at most one per
     lane per step, the lowest index first) when the last car in its entry lane is at least
-    `entry_gap` ahead of its front bumper. It enters at the smaller of its new desired speed
-    and that car's speed, and draws a new entry gap and desired speed for its next trip.
+    `entry_gap` ahead of its front bumper. It brings a new driver (desired speed and
+    `draw_drivers`) and draws a new entry gap for its next trip. With `safe_spawn` it enters
+    at the highest speed that keeps its stopping distance to that car and to a red stop line,
+    capped for a turn (`spawn_speed_limit`); without, at the smaller of its desired speed and
+    that car's speed.
     """
     r = jax_tree_take(layout.routes, veh.route)
     n = veh.s.shape[-1]
@@ -209,18 +284,31 @@ def reenter(key, layout: Layout, veh: Vehicles, p: TrafficParams) -> Vehicles:
     s_enter = 0.5 * veh.length
     enters = waiting & ~blocked_by_lower & (clearance - veh.length >= veh.entry_gap)
     u_speed, u_gap = two_uniforms(key, n)
-    new_v0 = p.entry_speed_min + u_speed * (p.entry_speed_max - p.entry_speed_min)
+    v_lo, v_hi = desired_speed_bounds(p.drivers)
+    new_v0 = v_lo + u_speed * (v_hi - v_lo)
     new_gap = p.entry_gap_min - jnp.log(u_gap) * (p.entry_gap_mean - p.entry_gap_min)
+    new_driver = draw_drivers(jax.random.fold_in(key, REENTRY_DRIVERS), p.drivers, p.idm, n)
     ahead_speed = jnp.where(clearance < idm.FREE_GAP, last_speed, new_v0)
+    # The new car as it would appear, to check its speed against the road ahead.
+    arriving = eqx.tree_at(lambda v: (v.s, v.speed, v.desired_speed, v.driver), veh,
+                           (s_enter, new_v0, new_v0, new_driver))
+    behind_last = idm.safe_speed(clearance - veh.length, ahead_speed, new_driver.min_gap,
+                                 new_driver.time_headway, new_driver.comfort_decel)
+    safe = jnp.minimum(spawn_speed_limit(layout, arriving, signals, p), behind_last)
+    speed = jnp.where(p.safe_spawn, safe, jnp.minimum(new_v0, ahead_speed))
+    driver = jax.tree_util.tree_map(lambda a, b: jnp.where(enters, a, b), new_driver, veh.driver)
     return eqx.tree_at(
-        lambda v: (v.s, v.speed, v.accel, v.desired_speed, v.valid, v.entry_gap),
+        lambda v: (v.s, v.speed, v.accel, v.desired_speed, v.valid, v.entry_gap, v.driver,
+                   v.ego_leader),
         veh,
         (
             jnp.where(enters, s_enter, veh.s),
-            jnp.where(enters, jnp.minimum(new_v0, ahead_speed), veh.speed),
+            jnp.where(enters, speed, veh.speed),
             jnp.where(enters, 0.0, veh.accel),
             jnp.where(enters, new_v0, veh.desired_speed),
             veh.valid | enters,
             jnp.where(enters, new_gap, veh.entry_gap),
+            driver,
+            veh.ego_leader & ~enters,
         ),
     )

@@ -5,6 +5,8 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
+from hybridhrl.sim.drivers import Drivers, constant_drivers
+from hybridhrl.sim.idm import IDMParams
 from hybridhrl.sim.layout import Layout, pose_on_route
 
 
@@ -13,6 +15,7 @@ class Vehicles(eqx.Module):
 
     A vehicle lives on a route and is described by its arc length `s` along it.
     Invalid slots are ignored by every computation (their values are arbitrary but finite).
+    Each slot carries the driver it drew when its car entered (`driver`).
     """
 
     route: jnp.ndarray  # int32 route id
@@ -26,6 +29,8 @@ class Vehicles(eqx.Module):
     held: jnp.ndarray  # bool, vehicle stands still for the whole episode (a blocker)
     recycle: jnp.ndarray  # bool, slot re-enters at its route start after leaving the scene
     entry_gap: jnp.ndarray  # spacing this slot needs behind the last car to re-enter [m]
+    driver: Drivers  # the driver of this slot's car, each field (..., max_vehicles)
+    ego_leader: jnp.ndarray  # bool, the ego was this car's nearest leader in the last step
 
 
 def empty_vehicles(num: int) -> Vehicles:
@@ -35,6 +40,7 @@ def empty_vehicles(num: int) -> Vehicles:
     return Vehicles(
         route=jnp.zeros(num, jnp.int32), s=z, speed=z, accel=z, desired_speed=z + 10.0,
         length=z + 4.5, width=z + 1.8, valid=f, held=f, recycle=f, entry_gap=z + 20.0,
+        driver=constant_drivers(num, IDMParams()), ego_leader=f,
     )
 
 

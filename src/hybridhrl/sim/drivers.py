@@ -1,0 +1,214 @@
+"""Human drivers of the background cars: per-driver parameters and reaction-time perception.
+
+Every car draws its own driver when it enters the scene (the initial scene and each re-entry):
+desired speed, IDM time headway, minimum gap, acceleration and comfortable deceleration, a
+perception-reaction time, a braking cap for reacting to the ego, and whether it yields late to
+an ego that intrudes into its path. Each quantity is uniform on [centre - spread,
+centre + spread]; a spread of 0 gives every driver the centre value exactly. The centres of the
+four IDM quantities are the background `IDMParams` (`TrafficParams.idm`), the others live here.
+
+Background drivers see the ego as it was one reaction time ago: the env keeps the ego's last
+`EGO_HISTORY_STEPS` poses (`EgoPose` with a trailing history axis, index 0 = now) and each car
+reads the pose `round(reaction_time / dt)` steps back (`perceived_ego`). Cars see each other and
+the stop lines without delay (the common IDM simplification: following a car ahead needs no
+reaction, being cut off does).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from hybridhrl._checks import check_range
+from hybridhrl.sim.idm import IDMParams
+
+EGO_HISTORY_STEPS = 32  # [steps] ego poses kept: the longest reaction time is (32 - 1) dt,
+# 3.1 s at dt = 0.1 s (1.55 s at dt = 0.05 s), above AASHTO's 2.5 s design value.
+
+
+class DriverParams(eqx.Module):
+    """Distributions of the background drivers; each quantity uniform on centre +- spread.
+
+    The time headway, minimum gap, acceleration and comfortable deceleration are centred on
+    `TrafficParams.idm`; only their spreads are here. Every field may be an array (vmap).
+    """
+
+    # Urban desired speeds: 8-14 m/s (29-50 km/h; 50 km/h limit; Treiber & Kesting, "Traffic
+    # Flow Dynamics" (2013), city IDM v0 = 54 km/h).
+    desired_speed: float = 11.0  # centre [m/s]
+    desired_speed_spread: float = 3.0  # [m/s]
+    # Spreads of the IDM quantities around TrafficParams.idm (Treiber & Kesting: urban
+    # T 1.0-1.8 s, s0 about 2 m, a 1.0-1.5 m/s^2, b 1.5-2 m/s^2).
+    time_headway_spread: float = 0.4  # [s]: T in 1.4 +- 0.4
+    min_gap_spread: float = 0.5  # [m]: s0 in 2.0 +- 0.5
+    max_accel_spread: float = 0.25  # [m/s^2]: a in 1.25 +- 0.25
+    comfort_decel_spread: float = 0.25  # [m/s^2]: b in 1.75 +- 0.25
+    # Perception-reaction time to an unexpected obstacle: 0.75-1.5 s (Green 2000, "How long
+    # does it take to stop?", Transp. Human Factors 2(3): about 0.7-0.75 s when expected,
+    # 1.25 s unexpected, 1.5 s surprise; AASHTO designs with 2.5 s).
+    reaction_time: float = 1.125  # centre [s]
+    reaction_time_spread: float = 0.375  # [s]
+    # Braking of ordinary drivers in an emergency: about 4-7 m/s^2 (well below the tyre limit
+    # of about 8 m/s^2 that IDMParams.max_decel keeps for car following).
+    brake_cap: float = 5.5  # centre [m/s^2]
+    brake_cap_spread: float = 1.5  # [m/s^2]
+    # Late yielders ignore an ego that intrudes into their path until its box reaches
+    # `late_yield_depth` into the path (the others react at the first overlap, with margin).
+    # A modelling choice, not a published figure: one driver in five.
+    late_yield_share: float = 0.2  # [-], in [0, 1]
+    late_yield_depth: float = 1.0  # [m] intrusion of the ego's box past the car's side
+
+    def __check_init__(self):
+        o = "DriverParams"
+        for name in ("desired_speed_spread", "time_headway_spread", "min_gap_spread",
+                     "max_accel_spread", "comfort_decel_spread", "reaction_time_spread",
+                     "brake_cap_spread"):
+            check_range(o, name, getattr(self, name), 0.0)
+        _check_lower(o, "desired_speed", self.desired_speed, self.desired_speed_spread, 0.0,
+                     open_=True)
+        _check_lower(o, "reaction_time", self.reaction_time, self.reaction_time_spread, 0.0)
+        _check_lower(o, "brake_cap", self.brake_cap, self.brake_cap_spread, 0.0, open_=True)
+        check_range(o, "late_yield_share", self.late_yield_share, 0.0, 1.0)
+        check_range(o, "late_yield_depth", self.late_yield_depth, 0.0)
+
+
+def _concrete_or_none(x):
+    return None if isinstance(x, jax.core.Tracer) else x
+
+
+def _check_lower(owner, name, centre, spread, low, *, open_=False):
+    """Check that centre - spread (the smallest drawn value) stays above `low`."""
+    c, s = _concrete_or_none(centre), _concrete_or_none(spread)
+    if c is None or s is None:
+        return
+    check_range(owner, f"{name} - {name}_spread", jnp.asarray(c) - jnp.asarray(s), low,
+                low_open=open_)
+
+
+def check_spreads(idm: IDMParams, p: DriverParams):
+    """The IDM quantities drawn around `idm` stay positive (a, b) or non-negative (s0, T):
+    each spread at most its centre."""
+    for name, open_ in (("max_accel", True), ("comfort_decel", True), ("min_gap", False),
+                        ("time_headway", False)):
+        c = _concrete_or_none(getattr(idm, name))
+        if c is not None:
+            check_range("DriverParams", f"{name}_spread", getattr(p, f"{name}_spread"), 0.0,
+                        c, high_open=open_)
+
+
+class Drivers(eqx.Module):
+    """Per-vehicle driver parameters, each of shape (..., max_vehicles)."""
+
+    time_headway: jnp.ndarray  # IDM T [s]
+    min_gap: jnp.ndarray  # IDM s0 [m]
+    max_accel: jnp.ndarray  # IDM a [m/s^2]
+    comfort_decel: jnp.ndarray  # IDM b [m/s^2]
+    reaction_time: jnp.ndarray  # perception-reaction time to the ego [s]
+    brake_cap: jnp.ndarray  # hardest braking when reacting to the ego [m/s^2]
+    late_yield: jnp.ndarray  # bool, yields to an intruding ego only once it is deep inside
+
+
+def constant_drivers(num: int, idm: IDMParams, reaction_time=0.0, brake_cap=None) -> Drivers:
+    """`num` identical drivers at the centre of `idm`; by default they react instantly and
+    brake for the ego up to the physical limit (the world before human drivers)."""
+    one = jnp.ones(num, jnp.float32)
+    cap = idm.max_decel if brake_cap is None else brake_cap
+    return Drivers(
+        time_headway=one * idm.time_headway, min_gap=one * idm.min_gap,
+        max_accel=one * idm.max_accel, comfort_decel=one * idm.comfort_decel,
+        reaction_time=one * reaction_time, brake_cap=one * cap,
+        late_yield=jnp.zeros(num, bool),
+    )
+
+
+def _unit(bits, shift: int, width: int):
+    """Uniforms in (0, 1) from the `width` bits of `bits` starting at bit `shift`."""
+    field = (bits >> shift) & ((1 << width) - 1)
+    return (field.astype(jnp.float32) + 0.5) * (1.0 / (1 << width))
+
+
+def _spread(centre, spread, u):
+    """Uniform on [centre - spread, centre + spread] from u in (0, 1); exactly `centre` when
+    the spread is 0."""
+    return centre + spread * (2.0 * u - 1.0)
+
+
+def draw_drivers(key, p: DriverParams, idm: IDMParams, num: int) -> Drivers:
+    """`num` independent drivers, shape (num,) each.
+
+    Two 32-bit words per driver: the six continuous quantities use 8 bits each (256 levels
+    over their range, e.g. 3 ms of reaction time; plenty for a behaviour model), the late-yield
+    draw 16 bits. The threefry hash is a large share of a step on CPU, so draw few words.
+    """
+    w = jax.random.bits(key, (2, num), jnp.uint32)
+    return Drivers(
+        time_headway=_spread(idm.time_headway, p.time_headway_spread, _unit(w[0], 0, 8)),
+        min_gap=_spread(idm.min_gap, p.min_gap_spread, _unit(w[0], 8, 8)),
+        max_accel=_spread(idm.max_accel, p.max_accel_spread, _unit(w[0], 16, 8)),
+        comfort_decel=_spread(idm.comfort_decel, p.comfort_decel_spread, _unit(w[0], 24, 8)),
+        reaction_time=_spread(p.reaction_time, p.reaction_time_spread, _unit(w[1], 0, 8)),
+        brake_cap=_spread(p.brake_cap, p.brake_cap_spread, _unit(w[1], 8, 8)),
+        late_yield=_unit(w[1], 16, 16) < p.late_yield_share,
+    )
+
+
+def desired_speed_bounds(p: DriverParams):
+    """(lowest, highest) desired speed [m/s]."""
+    return p.desired_speed - p.desired_speed_spread, p.desired_speed + p.desired_speed_spread
+
+
+def driver_idm(d: Drivers, idm: IDMParams) -> IDMParams:
+    """Per-vehicle IDM constants: the drivers' a, b, s0, T with the shared limit and exponent."""
+    return IDMParams(max_accel=d.max_accel, comfort_decel=d.comfort_decel,
+                     max_decel=idm.max_decel, min_gap=d.min_gap, time_headway=d.time_headway,
+                     delta=idm.delta)
+
+
+# ---------------------------------------------------------------- perception of the ego
+class EgoPose(eqx.Module):
+    """The ego as background drivers see it. Fields share one shape: (...) for one pose,
+    (..., EGO_HISTORY_STEPS) for a history (index 0 = now, k = k steps ago), (..., N) for
+    the pose each of N cars perceives."""
+
+    x: jnp.ndarray  # [m]
+    y: jnp.ndarray  # [m]
+    heading: jnp.ndarray  # [rad]
+    speed: jnp.ndarray  # [m/s]
+
+
+def pose_history(ego, dt, steps: int = EGO_HISTORY_STEPS) -> EgoPose:
+    """The ego's poses 1..steps steps before `ego` (shape (..., steps)), as if it had driven at
+    its current speed and heading: the history a reset starts from."""
+    back = (jnp.arange(steps, dtype=jnp.float32) + 1.0) * dt * ego.speed[..., None]  # [m]
+    heading = jnp.broadcast_to(ego.heading[..., None], back.shape)
+    return EgoPose(
+        x=ego.x[..., None] - back * jnp.cos(heading),
+        y=ego.y[..., None] - back * jnp.sin(heading),
+        heading=heading,
+        speed=jnp.broadcast_to(ego.speed[..., None], back.shape),
+    )
+
+
+def push_pose(history: EgoPose, ego) -> EgoPose:
+    """`ego`'s pose prepended to `history` (..., H), the oldest pose dropped: index 0 is now."""
+    def push(h, now):
+        return jnp.concatenate([now[..., None], h[..., :-1]], axis=-1)
+
+    return EgoPose(x=push(history.x, ego.x), y=push(history.y, ego.y),
+                   heading=push(history.heading, ego.heading),
+                   speed=push(history.speed, ego.speed))
+
+
+def reaction_lag(reaction_time, dt, steps: int = EGO_HISTORY_STEPS):
+    """History index of each driver's perception, round(reaction_time / dt), int32."""
+    lag = jnp.round(reaction_time / dt)
+    return jnp.clip(lag, 0, steps - 1).astype(jnp.int32)
+
+
+def perceived_ego(seen: EgoPose, reaction_time, dt) -> EgoPose:
+    """The ego pose each car perceives: `seen` (H,) read `round(reaction_time / dt)` steps
+    back, shape (N,) per field. One row gather from the stacked (H, 4) history."""
+    lag = reaction_lag(reaction_time, dt, seen.x.shape[-1])
+    rows = jnp.stack([seen.x, seen.y, seen.heading, seen.speed], axis=-1)[lag]  # (N, 4)
+    return EgoPose(x=rows[..., 0], y=rows[..., 1], heading=rows[..., 2], speed=rows[..., 3])

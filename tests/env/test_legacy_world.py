@@ -1,0 +1,33 @@
+"""LEGACY_WORLD reproduces the world before human-like drivers bit for bit."""
+
+from __future__ import annotations
+
+import legacy_reference as ref
+import numpy as np
+import pytest
+
+from hybridhrl.env.params import LEGACY_WORLD, default_params
+
+
+@pytest.fixture(scope="module")
+def stored():
+    with np.load(ref.PATH) as data:
+        return {k: data[k] for k in data.files}
+
+
+@pytest.mark.parametrize("scenario", ref.SCENARIOS)
+def test_legacy_world_reproduces_the_stored_trajectories(stored, scenario):
+    params = ref.legacy_params(scenario)
+    for seed in ref.SEEDS:
+        got = ref.trajectories(scenario, seed, params)
+        for name, arr in got.items():
+            np.testing.assert_array_equal(arr, stored[f"{scenario}/{seed}/{name}"],
+                                          err_msg=f"{scenario} seed {seed} {name}")
+
+
+def test_the_default_world_is_not_the_legacy_one(stored):
+    got = ref.trajectories("go_straight", 0, default_params("go_straight", **ref.SCENES[
+        "go_straight"]))
+    assert not np.array_equal(got["bg_s"], stored["go_straight/0/bg_s"])
+    assert set(LEGACY_WORLD) <= set(__import__("hybridhrl.env.params", fromlist=["x"])
+                                    .param_names())
