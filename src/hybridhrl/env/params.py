@@ -218,9 +218,10 @@ def replace_params(params: EnvParams, **overrides) -> EnvParams:
 # The world before human-like drivers (issue 14): background cars react to the ego instantly
 # and brake for it up to the physical limit, every driver has the same IDM constants, nobody
 # yields late, spawns follow the equilibrium-gap rule only and cars start slowing for a turn
-# 15 m before it. `default_params(scenario, **LEGACY_WORLD)` reproduces that world's
-# trajectories bit for bit (tests/env/test_legacy_world.py); densities and the other scene
-# settings are the scenario defaults.
+# 15 m before it, along a curve at their full comfortable deceleration.
+# `default_params(scenario, **LEGACY_WORLD)` reproduces that world's trajectories bit for bit
+# (tests/env/test_legacy_world.py); densities and the other scene settings are the scenario
+# defaults.
 LEGACY_WORLD = {
     "idm.max_accel": 1.5,
     "idm.comfort_decel": 2.0,
@@ -241,6 +242,7 @@ LEGACY_WORLD = {
     "drivers.late_yield_share": 0.0,
     "traffic.safe_spawn": False,
     "traffic.turn_slowdown_distance": 15.0,
+    "traffic.turn_decel_share": 1.0,
 }
 
 

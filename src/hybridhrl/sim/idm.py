@@ -74,12 +74,20 @@ def integrate_longitudinal(s, v, acc, dt):
 
 
 def safe_speed(gap, v_ahead, min_gap, time_headway, decel):
-    """Highest speed v >= 0 that keeps `gap` >= s0 + v T + (v^2 - v_ahead^2) / (2 b) [m/s].
+    """Highest speed v >= 0 that keeps `gap` >= s0 + v T + max(v^2 - v_ahead^2, 0) / (2 b)
+    [m/s]: the equilibrium gap, plus the difference of the braking distances at `decel` when
+    the car ahead is slower.
 
-    The equilibrium gap plus the difference of the two braking distances at `decel`: a car
-    this far behind a leader that brakes to a stop at `decel` stops behind it by s0 + v T
-    without braking harder. `v_ahead` may be inf (no leader, the result is inf).
-    Closed form of the quadratic v^2 / (2 b) + T v - R = 0, R = gap - s0 + v_ahead^2 / (2 b).
+    A car this far behind its leader stops behind it by s0 + v T when the leader brakes to a
+    stop at `decel`, and IDM (with b = `decel`) asks for no more than b when it starts there:
+    its desired gap exceeds the gap by at most sqrt(b / a). `v_ahead` may be inf (no leader:
+    the equilibrium gap alone).
+
+    Closed form: v_eq = (gap - s0) / T when the leader is at least that fast, else the root of
+    v^2 / (2 b) + T v - R = 0, R = gap - s0 + v_ahead^2 / (2 b), which lies in [v_ahead, v_eq].
     """
-    room = jnp.maximum(gap - min_gap + v_ahead * v_ahead / (2.0 * decel), 0.0)
-    return decel * (jnp.sqrt(time_headway * time_headway + 2.0 * room / decel) - time_headway)
+    room = jnp.maximum(gap - min_gap, 0.0)
+    v_eq = room / jnp.maximum(time_headway, 1e-3)
+    r = room + v_ahead * v_ahead / (2.0 * decel)
+    v_brake = decel * (jnp.sqrt(time_headway * time_headway + 2.0 * r / decel) - time_headway)
+    return jnp.minimum(v_eq, jnp.maximum(v_ahead, v_brake))

@@ -43,9 +43,13 @@ class TrafficParams(eqx.Module):
     idm: idm.IDMParams = idm.IDMParams(max_accel=1.25, comfort_decel=1.75, time_headway=1.4)
     drivers: DriverParams = DriverParams()
     turn_lateral_accel: float = 2.5  # lateral acceleration that limits speed in turns [m/s^2]
-    # Cars slow down for a turn along the comfortable-braking curve from this far before it
-    # [m]; 100 covers the whole arm, so no car meets the curve already above it.
+    # Cars slow down for a turn along a braking curve from this far before it [m]; 100
+    # covers the whole arm, so no car meets the curve already above it.
     turn_slowdown_distance: float = 100.0
+    # The curve brakes at this share of the driver's comfortable deceleration: IDM follows a
+    # falling desired speed with a lag (its free term brakes only once v exceeds v0), so a
+    # curve at the full b makes it brake harder than b near the turn.
+    turn_decel_share: float = 0.5
     leave_after: float = 30.0  # a car leaves the scene this far into its exit lane [m]
     entry_gap_min: float = 10.0  # re-entry spacing, lower bound [m]
     entry_gap_mean: float = 25.0  # re-entry spacing, mean (min + exponential) [m]
@@ -59,6 +63,7 @@ class TrafficParams(eqx.Module):
         o = "TrafficParams"
         check_range(o, "turn_lateral_accel", self.turn_lateral_accel, 0.0, low_open=True)
         check_range(o, "turn_slowdown_distance", self.turn_slowdown_distance, 0.0)
+        check_range(o, "turn_decel_share", self.turn_decel_share, 0.0, 1.0, low_open=True)
         check_range(o, "leave_after", self.leave_after, 0.0)
         check_range(o, "entry_gap_min", self.entry_gap_min, 0.0)
         check_range(o, "entry_gap_mean", self.entry_gap_mean, 0.0)
@@ -155,7 +160,8 @@ def turn_speed_cap(layout: Layout, route, s, desired_speed, comfort_decel, p: Tr
 
     Inside a turn the cap is v_turn = sqrt(turn_lateral_accel * radius). Within
     `turn_slowdown_distance` before it, the cap is the speed from which a car reaches v_turn
-    at its comfortable deceleration b, sqrt(v_turn^2 + 2 b d). A cap that jumps straight to
+    at `turn_decel_share` of its comfortable deceleration b, sqrt(v_turn^2 + 2 share b d).
+    A cap that jumps straight to
     v_turn (or to the curve, when the distance is short) makes IDM brake at its limit, and the
     car behind runs into it.
     """
@@ -163,7 +169,8 @@ def turn_speed_cap(layout: Layout, route, s, desired_speed, comfort_decel, p: Tr
     to_turn = r.len_entry - s  # distance to the start of the turn [m]
     near = (to_turn < p.turn_slowdown_distance) & (s < r.len_entry + r.len_mid)
     v_turn = jnp.sqrt(p.turn_lateral_accel * r.radius)
-    v_cap = jnp.sqrt(v_turn**2 + 2.0 * comfort_decel * jnp.maximum(to_turn, 0.0))
+    decel = p.turn_decel_share * comfort_decel
+    v_cap = jnp.sqrt(v_turn**2 + 2.0 * decel * jnp.maximum(to_turn, 0.0))
     capped = jnp.minimum(desired_speed, v_cap)
     return jnp.where((r.turn != 0) & near, capped, desired_speed)
 
