@@ -134,14 +134,44 @@ def _spread(centre, spread, u):
     return centre + spread * (2.0 * u - 1.0)
 
 
+_WEYL = 0x9E3779B9  # 2^32 / golden ratio: the counter step of splitmix32
+
+
+def _mix32(h):
+    """murmur3's 32-bit finalizer: a bijection of uint32 whose output bits all depend on
+    every input bit."""
+    h = h ^ (h >> 16)
+    h = h * jnp.uint32(0x85EBCA6B)
+    h = h ^ (h >> 13)
+    h = h * jnp.uint32(0xC2B2AE35)
+    return h ^ (h >> 16)
+
+
+def random_words(key, shape):
+    """Pseudo-random uint32 words of `shape`: one threefry word from `key` seeds a Weyl
+    sequence mixed by murmur3's finalizer (splitmix32).
+
+    The threefry hash is a large share of a step on CPU: drawing two of its words per slot
+    for re-entering drivers every step cost more than the rest of re-entry (0.33 of 0.53
+    us per scene). This costs a few integer operations per word; the words are independent
+    enough for sampling driver parameters, and each key gives its own sequence.
+    """
+    seed = jax.random.bits(key, (), jnp.uint32)
+    size = 1
+    for d in shape:
+        size *= d
+    counter = jnp.arange(1, size + 1, dtype=jnp.uint32).reshape(shape)
+    return _mix32(seed + counter * jnp.uint32(_WEYL))
+
+
 def draw_drivers(key, p: DriverParams, idm: IDMParams, num: int) -> Drivers:
     """`num` independent drivers, shape (num,) each.
 
-    Two 32-bit words per driver: the six continuous quantities use 8 bits each (256 levels
-    over their range, e.g. 3 ms of reaction time; plenty for a behaviour model), the late-yield
-    draw 16 bits. The threefry hash is a large share of a step on CPU, so draw few words.
+    Two 32-bit words per driver (`random_words`): the six continuous quantities use 8 bits
+    each (256 levels over their range, e.g. 3 ms of reaction time; plenty for a behaviour
+    model), the late-yield draw 16 bits.
     """
-    w = jax.random.bits(key, (2, num), jnp.uint32)
+    w = random_words(key, (2, num))
     return Drivers(
         time_headway=_spread(idm.time_headway, p.time_headway_spread, _unit(w[0], 0, 8)),
         min_gap=_spread(idm.min_gap, p.min_gap_spread, _unit(w[0], 8, 8)),

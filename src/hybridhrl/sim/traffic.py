@@ -191,6 +191,19 @@ def spawn_speed_limit(layout: Layout, veh: Vehicles, signals, p: TrafficParams):
     return jnp.minimum(turn_speed_limit(layout, veh, p), v_line)
 
 
+def computed_once(x, positive):
+    """`x` itself (x / 1 is exact), in a form that XLA:CPU computes once and reads back.
+
+    XLA:CPU fuses a long chain of cheap elementwise ops into every consumer, recomputing it in
+    each; a division by an array it cannot prove to be 1 (`positive > 0` as floats, for any
+    array of positive values of x's shape) counts as expensive, so the chain ends there. In
+    `step_traffic` the leader gap (the ego's route projection, the leader and stop-line gaps)
+    fed four outputs and was computed four times: a third of the step.
+    `jax.lax.optimization_barrier` does not stop this fusion on CPU.
+    """
+    return x / (positive > 0).astype(x.dtype)
+
+
 def step_traffic(
     layout: Layout,
     veh: Vehicles,
@@ -220,7 +233,7 @@ def step_traffic(
     gap_v, speed_v = leader_gaps(layout, veh)
     gap_e, speed_e = ego_as_leader(layout, veh, ego, ego_length, ego_width, depth)
     gap_s = stop_line_gap(layout, veh, signals, drv.comfort_decel)
-    gap = jnp.minimum(jnp.minimum(gap_v, gap_e), gap_s)
+    gap = computed_once(jnp.minimum(jnp.minimum(gap_v, gap_e), gap_s), veh.length)
     lead_speed = jnp.where(gap == gap_v, speed_v, jnp.where(gap == gap_e, speed_e, 0.0))
     ego_lead = (gap != gap_v) & (gap == gap_e) & (gap_e < idm.FREE_GAP)
     v0 = turn_speed_limit(layout, veh, p)
