@@ -7,7 +7,6 @@ import jax.numpy as jnp
 
 from hybridhrl.scenarios.base import Task
 from hybridhrl.sim.bicycle import EgoState
-from hybridhrl.sim.drivers import EgoPose
 from hybridhrl.sim.vehicles import Vehicles
 
 
@@ -19,6 +18,7 @@ class EnvState(eqx.Module):
     task: Task
     step: jnp.ndarray  # int32, steps taken in this episode
     wait_time: jnp.ndarray  # total time the ego spent below `wait_speed` [s]
-    # The ego's poses before this state, fields (EGO_HISTORY_STEPS,), index k = k + 1 steps
-    # ago: background drivers perceive the ego one reaction time late.
-    ego_history: EgoPose
+    # The ego's poses before this state, (EGO_HISTORY_STEPS, 4) rows of (x, y, heading,
+    # speed), row k = k + 1 steps ago: background drivers perceive the ego one reaction time
+    # late (hybridhrl.sim.drivers).
+    ego_history: jnp.ndarray

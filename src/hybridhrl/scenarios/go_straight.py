@@ -40,7 +40,7 @@ from hybridhrl.sim.layout import (
     wrap_angle,
 )
 from hybridhrl.sim.traffic import spawn_speed_limit
-from hybridhrl.sim.vehicles import Vehicles
+from hybridhrl.sim.vehicles import Vehicles, vehicle_poses
 
 NORTHBOUND_COS = 0.7  # cos of the largest heading error for a car to count as northbound
 
@@ -58,7 +58,7 @@ def ego_lane(layout: Layout, ego: EgoState):
 
 def lane_members(layout: Layout, veh: Vehicles, lane):
     """Valid northbound cars whose centre lies in northbound lane `lane`, and their (x, y)."""
-    x, y, h = pose_on_route(layout.routes, veh.route, veh.s)
+    x, y, h = vehicle_poses(layout, veh)
     inside = jnp.abs(x - lane_centre_x(layout, lane)) < 0.5 * layout.lane_width
     north = jnp.cos(h - jnp.pi / 2) > NORTHBOUND_COS
     return veh.valid & inside & north, y

@@ -8,10 +8,10 @@ centre + spread]; a spread of 0 gives every driver the centre value exactly. The
 four IDM quantities are the background `IDMParams` (`TrafficParams.idm`), the others live here.
 
 Background drivers see the ego as it was one reaction time ago: the env keeps the ego's last
-`EGO_HISTORY_STEPS` poses (`EgoPose` with a trailing history axis, index 0 = now) and each car
-reads the pose `round(reaction_time / dt)` steps back (`perceived_ego`). Cars see each other and
-the stop lines without delay (the common IDM simplification: following a car ahead needs no
-reaction, being cut off does).
+`EGO_HISTORY_STEPS` poses, an array (..., H, 4) of rows (x, y, heading, speed) with row 0 =
+now, and each car reads the row `round(reaction_time / dt)` steps back (`perceived_ego`). Cars
+see each other and the stop lines without delay (the common IDM simplification: following a
+car ahead needs no reaction, being cut off does).
 """
 
 from __future__ import annotations
@@ -196,10 +196,12 @@ def driver_idm(d: Drivers, idm: IDMParams) -> IDMParams:
 
 
 # ---------------------------------------------------------------- perception of the ego
+POSE_FIELDS = ("x", "y", "heading", "speed")  # columns of an ego pose history
+
+
 class EgoPose(eqx.Module):
-    """The ego as background drivers see it. Fields share one shape: (...) for one pose,
-    (..., EGO_HISTORY_STEPS) for a history (index 0 = now, k = k steps ago), (..., N) for
-    the pose each of N cars perceives."""
+    """The ego as background drivers see it; fields of one shape, (...) for one pose or
+    (..., N) for the pose each of N cars perceives."""
 
     x: jnp.ndarray  # [m]
     y: jnp.ndarray  # [m]
@@ -207,27 +209,26 @@ class EgoPose(eqx.Module):
     speed: jnp.ndarray  # [m/s]
 
 
-def pose_history(ego, dt, steps: int = EGO_HISTORY_STEPS) -> EgoPose:
-    """The ego's poses 1..steps steps before `ego` (shape (..., steps)), as if it had driven at
-    its current speed and heading: the history a reset starts from."""
-    back = (jnp.arange(steps, dtype=jnp.float32) + 1.0) * dt * ego.speed[..., None]  # [m]
-    heading = jnp.broadcast_to(ego.heading[..., None], back.shape)
-    return EgoPose(
-        x=ego.x[..., None] - back * jnp.cos(heading),
-        y=ego.y[..., None] - back * jnp.sin(heading),
-        heading=heading,
-        speed=jnp.broadcast_to(ego.speed[..., None], back.shape),
-    )
+def pose_row(ego):
+    """The (x, y, heading, speed) of `ego` (anything with those fields), shape (..., 4)."""
+    return jnp.stack([jnp.asarray(getattr(ego, f), jnp.float32) for f in POSE_FIELDS], axis=-1)
 
 
-def push_pose(history: EgoPose, ego) -> EgoPose:
-    """`ego`'s pose prepended to `history` (..., H), the oldest pose dropped: index 0 is now."""
-    def push(h, now):
-        return jnp.concatenate([now[..., None], h[..., :-1]], axis=-1)
+def pose_history(ego, dt, steps: int = EGO_HISTORY_STEPS):
+    """The ego's poses 1..steps steps before `ego`, shape (..., steps, 4) (`POSE_FIELDS`), as
+    if it had driven at its current speed and heading: the history a reset starts from."""
+    row = pose_row(ego)
+    back = (jnp.arange(steps, dtype=jnp.float32) + 1.0) * dt * row[..., None, 3]  # [m]
+    heading = row[..., None, 2]
+    shift = jnp.stack([back * jnp.cos(heading), back * jnp.sin(heading),
+                       jnp.zeros_like(back), jnp.zeros_like(back)], axis=-1)
+    return row[..., None, :] - shift
 
-    return EgoPose(x=push(history.x, ego.x), y=push(history.y, ego.y),
-                   heading=push(history.heading, ego.heading),
-                   speed=push(history.speed, ego.speed))
+
+def push_pose(history, ego):
+    """`ego`'s pose prepended to `history` (..., H, 4), the oldest dropped: index 0 is now,
+    index k is k steps ago."""
+    return jnp.concatenate([pose_row(ego)[..., None, :], history[..., :-1, :]], axis=-2)
 
 
 def reaction_lag(reaction_time, dt, steps: int = EGO_HISTORY_STEPS):
@@ -236,9 +237,8 @@ def reaction_lag(reaction_time, dt, steps: int = EGO_HISTORY_STEPS):
     return jnp.clip(lag, 0, steps - 1).astype(jnp.int32)
 
 
-def perceived_ego(seen: EgoPose, reaction_time, dt) -> EgoPose:
-    """The ego pose each car perceives: `seen` (H,) read `round(reaction_time / dt)` steps
-    back, shape (N,) per field. One row gather from the stacked (H, 4) history."""
-    lag = reaction_lag(reaction_time, dt, seen.x.shape[-1])
-    rows = jnp.stack([seen.x, seen.y, seen.heading, seen.speed], axis=-1)[lag]  # (N, 4)
-    return EgoPose(x=rows[..., 0], y=rows[..., 1], heading=rows[..., 2], speed=rows[..., 3])
+def perceived_ego(seen, reaction_time, dt) -> EgoPose:
+    """The ego pose each car perceives: the history `seen` (H, 4) read
+    `round(reaction_time / dt)` steps back, fields of shape (N,). One row gather."""
+    rows = seen[reaction_lag(reaction_time, dt, seen.shape[-2])]  # (N, 4)
+    return EgoPose(**{f: rows[..., i] for i, f in enumerate(POSE_FIELDS)})

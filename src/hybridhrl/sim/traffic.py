@@ -26,6 +26,7 @@ from hybridhrl.sim.drivers import (
     driver_idm,
     perceived_ego,
 )
+from hybridhrl.sim.fusion import computed_once
 from hybridhrl.sim.layout import ROUTES_PER_ARM, Layout, jax_tree_take, project_to_route
 from hybridhrl.sim.signal import GREEN, RED, YELLOW
 from hybridhrl.sim.vehicles import Vehicles
@@ -136,7 +137,7 @@ def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoPose, ego_length, ego_w
     ahead = s_e > veh.s
     gap = s_e - veh.s - ego_half_along - 0.5 * veh.length
     gap = jnp.where(blocks & ahead, gap, idm.FREE_GAP)
-    return gap, ego.speed * jnp.cos(dh)
+    return computed_once(gap, veh.length), computed_once(ego.speed * jnp.cos(dh), veh.length)
 
 
 def stop_line_gap(layout: Layout, veh: Vehicles, signals, comfort_decel):
@@ -191,23 +192,10 @@ def spawn_speed_limit(layout: Layout, veh: Vehicles, signals, p: TrafficParams):
     return jnp.minimum(turn_speed_limit(layout, veh, p), v_line)
 
 
-def computed_once(x, positive):
-    """`x` itself (x / 1 is exact), in a form that XLA:CPU computes once and reads back.
-
-    XLA:CPU fuses a long chain of cheap elementwise ops into every consumer, recomputing it in
-    each; a division by an array it cannot prove to be 1 (`positive > 0` as floats, for any
-    array of positive values of x's shape) counts as expensive, so the chain ends there. In
-    `step_traffic` the leader gap (the ego's route projection, the leader and stop-line gaps)
-    fed four outputs and was computed four times: a third of the step.
-    `jax.lax.optimization_barrier` does not stop this fusion on CPU.
-    """
-    return x / (positive > 0).astype(x.dtype)
-
-
 def step_traffic(
     layout: Layout,
     veh: Vehicles,
-    ego_seen: EgoPose,
+    ego_seen,
     ego_length,
     ego_width,
     signals,
@@ -217,9 +205,10 @@ def step_traffic(
     """Advance every valid background vehicle by one IDM step of `dt` [s].
 
     Args:
-      ego_seen: the ego's recent poses, fields (H,), index 0 = the ego at the start of this
-        step, index k = k steps earlier (`hybridhrl.sim.drivers.push_pose`). Each car reads
-        the pose of one reaction time ago (`perceived_ego`).
+      ego_seen: the ego's recent poses, (H, 4) rows of (x, y, heading, speed), row 0 = the
+        ego at the start of this step, row k = k steps earlier
+        (`hybridhrl.sim.drivers.push_pose`). Each car reads the pose of one reaction time ago
+        (`perceived_ego`).
 
     The leader is the nearest of: another vehicle (`leader_gaps`), the perceived ego when it
     intrudes into the route ahead (`ego_as_leader`), and a stop line on red. Braking for the

@@ -6,6 +6,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from hybridhrl.sim.drivers import Drivers, constant_drivers
+from hybridhrl.sim.fusion import computed_once
 from hybridhrl.sim.idm import IDMParams
 from hybridhrl.sim.layout import Layout, pose_on_route
 
@@ -46,7 +47,8 @@ def empty_vehicles(num: int) -> Vehicles:
 
 def vehicle_poses(layout: Layout, veh: Vehicles):
     """World pose (x, y, heading) of each slot, each shape (..., max_vehicles)."""
-    return pose_on_route(layout.routes, veh.route, veh.s)
+    x, y, heading = pose_on_route(layout.routes, veh.route, veh.s)
+    return tuple(computed_once(a, veh.length) for a in (x, y, heading))
 
 
 def vehicle_velocity(heading, speed):
