@@ -12,7 +12,8 @@ FREE_GAP = 1e4  # [m] gap reported when there is no leader
 
 
 class IDMParams(eqx.Module):
-    """IDM constants shared by all background vehicles."""
+    """IDM constants. Fields may be arrays that broadcast with the speeds (one value per
+    vehicle, see `hybridhrl.sim.drivers.driver_idm`)."""
 
     max_accel: float = 1.5  # a [m/s^2]
     comfort_decel: float = 2.0  # b [m/s^2]
@@ -32,7 +33,9 @@ class IDMParams(eqx.Module):
 
 def desired_gap(v, dv, p: IDMParams):
     """IDM desired gap s*(v, dv) [m]; `dv` = v - v_leader (positive when closing)."""
-    dyn = v * p.time_headway + v * dv / (2.0 * jnp.sqrt(p.max_accel * p.comfort_decel))
+    # Times the reciprocal rather than divided: XLA turns a division by a scalar into this,
+    # so per-vehicle constants give the same bits as shared (scalar) ones.
+    dyn = v * p.time_headway + v * dv * (1.0 / (2.0 * jnp.sqrt(p.max_accel * p.comfort_decel)))
     return p.min_gap + jnp.maximum(dyn, 0.0)
 
 
@@ -44,6 +47,7 @@ def idm_acceleration(v, v0, gap, dv, p: IDMParams):
       v0: desired speed [m/s] (> 0), shape (...).
       gap: bumper-to-bumper gap to the leader [m] (FREE_GAP for none).
       dv: approach rate v - v_leader [m/s].
+      p: IDM constants, scalars or per-vehicle arrays of shape (...).
     """
     free = 1.0 - (v / jnp.maximum(v0, 1e-3)) ** p.delta
     interaction = (desired_gap(v, dv, p) / jnp.maximum(gap, GAP_FLOOR)) ** 2
@@ -67,3 +71,23 @@ def integrate_longitudinal(s, v, acc, dt):
     acc_applied = jnp.where(stops, -v / dt, acc)
     ds = jnp.where(stops, 0.5 * v * dt, v * dt + 0.5 * acc * dt * dt)
     return s + ds, jnp.maximum(v_next, 0.0), acc_applied
+
+
+def safe_speed(gap, v_ahead, min_gap, time_headway, decel):
+    """Highest speed v >= 0 that keeps `gap` >= s0 + v T + max(v^2 - v_ahead^2, 0) / (2 b)
+    [m/s]: the equilibrium gap, plus the difference of the braking distances at `decel` when
+    the car ahead is slower.
+
+    A car this far behind its leader stops behind it by s0 + v T when the leader brakes to a
+    stop at `decel`, and IDM (with b = `decel`) asks for no more than b when it starts there:
+    its desired gap exceeds the gap by at most sqrt(b / a). `v_ahead` may be inf (no leader:
+    the equilibrium gap alone).
+
+    Closed form: v_eq = (gap - s0) / T when the leader is at least that fast, else the root of
+    v^2 / (2 b) + T v - R = 0, R = gap - s0 + v_ahead^2 / (2 b), which lies in [v_ahead, v_eq].
+    """
+    room = jnp.maximum(gap - min_gap, 0.0)
+    v_eq = room / jnp.maximum(time_headway, 1e-3)
+    r = room + v_ahead * v_ahead / (2.0 * decel)
+    v_brake = decel * (jnp.sqrt(time_headway * time_headway + 2.0 * r / decel) - time_headway)
+    return jnp.minimum(v_eq, jnp.maximum(v_ahead, v_brake))
