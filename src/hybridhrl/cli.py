@@ -7,7 +7,7 @@
     hybridhrl train ...       train an agent, many seeds at once
     hybridhrl tune ...        grid-search the rule thresholds on the tuning seeds
     hybridhrl sweep ...       rule success against traffic density
-    hybridhrl ceiling ...     how much of the test set some rule setting solves
+    hybridhrl oracle ...      which test cases a careful driver can solve, and solve safely
     hybridhrl results ...     results table (markdown) over training runs
     hybridhrl tensorboard ... export a run's curves.csv as TensorBoard events
 
@@ -47,8 +47,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
              "grid-search the rule thresholds on the tuning seeds; write a rule preset"),
     "sweep": ("hybridhrl.commands.sweep",
               "rule success against traffic density (optionally re-tuned per density)"),
-    "ceiling": ("hybridhrl.commands.ceiling",
-                "share of the test cases some rule threshold setting solves (an oracle)"),
+    "oracle": ("hybridhrl.commands.oracle",
+               "which test cases a careful driver can solve, and solve safely"),
     "results": ("hybridhrl.commands.results",
                 "markdown results table over training runs and evaluation JSONs"),
     "tensorboard": ("hybridhrl.commands.tensorboard",

@@ -13,7 +13,7 @@ from hybridhrl import cli
 
 from .conftest import one_error_line
 
-TOOLS = ("demo", "render", "bench", "evaluate", "train", "tune", "sweep", "ceiling", "results",
+TOOLS = ("demo", "render", "bench", "evaluate", "train", "tune", "sweep", "oracle", "results",
          "tensorboard")
 
 
@@ -44,7 +44,7 @@ def test_every_tool_has_a_command_module(name):
 
 
 @pytest.mark.parametrize("module", ["hybridhrl.evaluate.tune", "hybridhrl.evaluate.sweep",
-                                    "hybridhrl.evaluate.ceiling", "hybridhrl.evaluate.results",
+                                    "hybridhrl.evaluate.oracle", "hybridhrl.evaluate.results",
                                     "hybridhrl.train.logs"])
 def test_library_modules_hold_no_command_line(module):
     import importlib

@@ -8,6 +8,8 @@ import pytest
 from .conftest import expand
 
 MISTAKES = [
+    (["--seed", "1", "--case", "2"], "give --seed or --case, not both"),
+    (["--case", "-1"], "--case"),
     (["--scenario", "roundabout"], "unknown scenario 'roundabout'"),
     (["--scenario", "both"], "unknown scenario 'both'"),
     (["--out", "episode.png"], ".gif or .mp4"),

@@ -184,3 +184,22 @@ def test_no_display_or_gui_toolkit_needed():
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
+
+
+def test_a_test_case_key_renders_the_evaluated_episode():
+    """rollout_frames uses evaluate.rollout's key scheme: `hybridhrl render --case I` shows
+    the episode the evaluation counts as case I."""
+    from hybridhrl.evaluate.policies import load_policy
+    from hybridhrl.evaluate.rollout import OUTCOMES, case_keys, rollout
+
+    env, params, _ = _reset("go_straight")
+    short = replace_params(params, max_steps=60)
+    policy = load_policy("rule", "go_straight")
+    keys = case_keys(episodes=3)
+    rec, _ = rollout(env, policy, short, keys)
+    for i in range(3):
+        frames, outcome = render.rollout_frames(env, short, keys[i], policy, 60,
+                                                view=render.View(width=64, height=64),
+                                                return_outcome=True)
+        assert len(frames) - 1 == int(rec.steps[i])
+        assert outcome == OUTCOMES[int(rec.outcome[i])].replace("_", "-")

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hybridhrl.env.env import IntersectionEnv
+from hybridhrl.env.params import default_params
 from hybridhrl.evaluate import oracle
 from hybridhrl.evaluate.rollout import case_keys
 from hybridhrl.scenarios.base import layout_of
@@ -67,6 +68,11 @@ def test_a_car_parked_in_the_exit_lane_makes_the_case_unsolvable(left_turn):
     assert not ok.any()
 
 
+def test_switch_steps_span_the_episode_but_its_last_100_steps():
+    assert oracle.switch_steps_of(default_params("left_turn")) == tuple(range(0, 201, 5))
+    assert oracle.switch_steps_of(default_params("left_turn", max_steps=150))[-1] == 50
+
+
 def test_a_switch_member_waits_then_goes(left_turn):
     params, state = left_turn
     m = oracle.SwitchAt("left_turn", jnp.int32(3))
@@ -80,15 +86,29 @@ def test_a_switch_member_waits_then_goes(left_turn):
     assert options == [0, 0, 0, 1, 1]
 
 
-def test_solvability_reports_fractions_and_cases():
-    res = oracle.solvability("left_turn", episodes=8, switch_steps=(0, 60),
-                             grid={"lt_time_gap": (1.5,)})
-    assert res["members"] == 3 and res["episodes"] == 8
+def test_solvability_reports_fractions_cases_and_places_a_member_policy():
+    import dataclasses
+
+    from hybridhrl.agents.rule import RulePolicy, RuleThresholds
+
+    params = default_params("go_straight", max_steps=120)  # short episodes: a fast test
+    grid = {"gs_gap_ahead": (1.0, 10.0), "gs_gap_behind": (3.0,), "gs_behind_time": (0.5,)}
+    member = RulePolicy("go_straight", dataclasses.replace(
+        RuleThresholds(), gs_gap_ahead=10.0, gs_gap_behind=3.0, gs_behind_time=0.5))
+    ticks = []
+    res = oracle.solvability("go_straight", params, episodes=12, switch_steps=(0, 60),
+                             grid=grid, policy=member, progress=ticks.append)
+    assert sum(ticks) == oracle.oracle_rollouts("go_straight", params, (0, 60), grid, True) == 5
+    assert res["members"] == 4 and res["episodes"] == 12
     assert 0.0 <= res["solvable_safely"] <= res["solvable"] <= 1.0
-    n_unsolved = round((1 - res["solvable"]) * 8)
-    assert len(res["unsolved_cases"]) == n_unsolved
-    assert res["hard_share"] is None
-    gs = oracle.solvability("go_straight", episodes=8, switch_steps=(0, 60),
-                            grid={"gs_gap_ahead": (3.0,), "gs_gap_behind": (3.0,),
-                                  "gs_behind_time": (0.5,)})
-    assert 0.0 <= gs["hard_share"] <= 1.0
+    assert res["switch_only_safely"] <= res["solvable_safely"]
+    assert len(res["unsolved_cases"]) == round((1 - res["solvable"]) * 12)
+    assert len(res["unsafe_cases"]) == round((res["solvable"] - res["solvable_safely"]) * 12)
+    assert 0.0 <= res["hard_share"] <= 1.0
+    v = res["policy"]  # a member of the family: its safe successes are the oracle's
+    assert v["union_solvable_safely"] == res["solvable_safely"]
+    assert v["safe_success_where_unsolvable"] in (None, 0.0)
+    assert v["safe_success"] <= v["success"]
+    text = oracle.format_oracle(res, "my-rule")
+    assert text.startswith("go_straight: 12 cases, 4 oracle members")
+    assert "own lane blocked" in text and "  my-rule: success" in text

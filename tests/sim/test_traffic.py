@@ -211,3 +211,31 @@ def test_vehicles_stay_on_their_route_poses(layout):
     final, traj = run(layout, veh, 100)
     x, y, h = pose_on_route(layout.routes, traj.route, traj.s)
     assert np.all(np.isfinite(np.asarray(x))) and np.all(np.diff(np.asarray(traj.s), axis=0) >= 0)
+
+
+def _crossing_gap(layout, car_s, car_speed, ego_speed, heading, clearance=1.5):
+    """ego_as_leader's gap for one northbound car when the ego stands in its lane 40 m up the
+    road, moving at `ego_speed` with `heading` (pi/2 is along the lane, 0 straight across)."""
+    from hybridhrl.sim.drivers import EgoPose
+    from hybridhrl.sim.traffic import LATERAL_MARGIN, ego_as_leader
+
+    rid = route_id(SOUTH, STRAIGHT_INNER)
+    x, y, _ = pose_on_route(layout.routes, jnp.int32(rid), jnp.float32(car_s + 40.0))
+    veh = cars(rid, [car_s], car_speed)
+    ego = EgoPose(x=x, y=y, heading=jnp.float32(heading), speed=jnp.float32(ego_speed))
+    gap, _ = ego_as_leader(layout, veh, ego, 4.5, 1.8, jnp.full(1, -LATERAL_MARGIN),
+                           jnp.float32(clearance))
+    return float(gap[0])
+
+
+def test_a_crossing_ego_that_clears_in_time_is_no_leader(layout):
+    # Crossing at 5 m/s straight across: out of the lane in well under a second; a car 40 m
+    # back at 8 m/s arrives in about 4.5 s, so it does not brake.
+    assert _crossing_gap(layout, 10.0, 8.0, 5.0, 0.0) == idm.FREE_GAP
+    # The same crossing ahead of a fast car (40 m at 30 m/s: 1.2 s) is a leader,
+    assert _crossing_gap(layout, 10.0, 30.0, 5.0, 0.0) < idm.FREE_GAP
+    # and so is an ego standing in the lane, or merging into it along the lane (20 deg),
+    assert _crossing_gap(layout, 10.0, 8.0, 0.0, 0.0) < idm.FREE_GAP
+    assert _crossing_gap(layout, 10.0, 8.0, 5.0, jnp.pi / 2 - 0.35) < idm.FREE_GAP
+    # and every intrusion when anticipation is off (the legacy world).
+    assert _crossing_gap(layout, 10.0, 8.0, 5.0, 0.0, clearance=float("inf")) < idm.FREE_GAP

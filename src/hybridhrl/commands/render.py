@@ -7,6 +7,8 @@ the default is the scripted demo driver.
 from __future__ import annotations
 
 from hybridhrl.commands import (
+    EPISODES_MAX,
+    UserError,
     add_scenario_argument,
     check_output_file,
     check_policy,
@@ -25,8 +27,11 @@ def add_arguments(parser):
     parser.add_argument("--out", default="episode.gif", metavar="FILE",
                         help="output .gif or .mp4 (MP4 needs imageio-ffmpeg; "
                         "default: episode.gif)")
-    parser.add_argument("--seed", type=seed_type(), default=0,
+    parser.add_argument("--seed", type=seed_type(), default=None,
                         help="episode seed, 0 to 2**31-1 (default: 0)")
+    parser.add_argument("--case", type=int_in(0, EPISODES_MAX - 1), default=None, metavar="I",
+                        help="instead of --seed: test case I of the fixed test seed, the same "
+                        "episode `hybridhrl evaluate` and `hybridhrl oracle` count as case I")
     parser.add_argument("--steps", type=int_in(1, MAX_EPISODE_STEPS), default=None,
                         help="episode length limit in steps (default: the scenario's max_steps)")
     parser.add_argument("--policy", default="scripted", metavar="NAME",
@@ -46,6 +51,8 @@ def run(args) -> int:
     path = check_output_file(args.out, (".gif", ".mp4"))
     scenario = args.scenario.replace("-", "_")
     policy = check_policy(args.policy, scenario, train_seed=args.train_seed)
+    if args.case is not None and args.seed is not None:
+        raise UserError("give --seed or --case, not both")
 
     import jax
 
@@ -66,9 +73,15 @@ def run(args) -> int:
     scale = DEFAULT_VIEW.pixels_per_metre * args.size / 640 if args.scale is None else args.scale
     view = View(pixels_per_metre=scale, width=args.size, height=args.size)
     max_steps = int(params.max_steps) if args.steps is None else args.steps
+    if args.case is None:
+        key = jax.random.PRNGKey(0 if args.seed is None else args.seed)
+    else:
+        from hybridhrl.evaluate.rollout import case_keys
+
+        key = case_keys(episodes=args.case + 1)[args.case]
     with progress(max_steps, f"{args.scenario} episode") as bar:
         frames, outcome = rollout_frames(
-            env, params, jax.random.PRNGKey(args.seed), policy, max_steps, view=view,
+            env, params, key, policy, max_steps, view=view,
             caption_fn=option_caption(scenario), progress=bar.update, return_outcome=True)
     render_episode(frames, path, fps=args.fps)
     print(f"{args.scenario}: {len(frames) - 1} steps, outcome {outcome} -> {path}")

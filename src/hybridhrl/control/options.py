@@ -41,11 +41,15 @@ STOP_GAP = 0.5  # [m] WAIT stops its front bumper this far before the stopping p
 BOX_STOP_MARGIN = 5.5  # [m] WAIT's in-box stopping point: this far before the lane-0 conflict
 STOP_OVERSHOOT = 1.0  # [m] a stopping point still holds this far past it
 STOPPABLE_DECEL = 6.0  # [m/s^2] a stopping point is skipped when stopping needs more than this
-LANE_CHANGE_LOOKAHEAD = 9.0  # [m] smallest look-ahead of the merge (smoothness)
+LANE_CHANGE_LOOKAHEAD = 9.0  # [m] look-ahead of the merge at speed (smoothness)
+LANE_CHANGE_TIME = 1.2  # [s] below LANE_CHANGE_LOOKAHEAD / this speed the merge looks
+#                        ahead this many seconds, so a car standing behind a blocker can
+#                        still pull out (a 9 m look-ahead steers too gently for the few
+#                        metres of room it has)
 CORRIDOR_MARGIN = 0.3  # [m] lateral clearance under which a car counts as in the ego's way
 
 # Ego car-following law (IDM).
-EGO_IDM = idm.IDMParams(max_accel=2.0, comfort_decel=3.0, max_decel=7.0, min_gap=5.0,
+EGO_IDM = idm.IDMParams(max_accel=2.0, comfort_decel=3.0, max_decel=7.0, min_gap=8.0,
                         time_headway=1.2, delta=4.0)
 # While merging: cars still in the ego's corridor only stop it at the last moment.
 MERGE_IDM = idm.IDMParams(max_accel=2.0, comfort_decel=3.0, max_decel=7.0, min_gap=0.3,
@@ -170,8 +174,8 @@ def reference_path_point(scenario_name: str, option, env_state, env_params, look
         s = turn_s(layout, ego)
         return pose_on_route(layout.routes, jnp.int32(lt.EGO_ROUTE), s + lookahead)
     lane = target_lane(option, env_state, layout)
-    ahead = jnp.where(option == PROACTIVE, jnp.maximum(lookahead, LANE_CHANGE_LOOKAHEAD),
-                      lookahead)
+    merge_ahead = jnp.minimum(LANE_CHANGE_LOOKAHEAD, LANE_CHANGE_TIME * ego.speed)
+    ahead = jnp.where(option == PROACTIVE, jnp.maximum(lookahead, merge_ahead), lookahead)
     x = gs.lane_centre_x(layout, lane)
     return x, ego.y + ahead, jnp.full_like(ego.y, jnp.pi / 2)
 

@@ -231,6 +231,7 @@ LEGACY_WORLD = {
     "drivers.brake_cap": 8.0,
     "drivers.brake_cap_spread": 0.0,
     "drivers.late_yield_share": 0.0,
+    "drivers.clearance_time": float("inf"),
     "traffic.safe_spawn": False,
     "traffic.turn_slowdown_distance": 15.0,
     "traffic.turn_decel_share": 1.0,

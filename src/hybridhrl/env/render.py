@@ -341,7 +341,8 @@ def rollout_frames(env, params, key, policy, max_steps: int, *,
     frames = [render_frame(env, state, params, caption="start", view=view)]
     outcome = "running"
     for t in range(int(max_steps)):
-        key_run, key_act, key_step = jax.random.split(key_run, 3)
+        # The key scheme of `evaluate.rollout`: a test case's key renders that very episode.
+        key_act, key_step = jax.random.split(jax.random.fold_in(key_run, t))
         out, policy_state = act(key_act, policy_state, obs, state, params)
         action = jnp.asarray(out.action, jnp.float32)
         obs, state, _, terminated, truncated, info = _jit_step(env, key_step, state, action,

@@ -5,7 +5,7 @@
 
 Names: `rule` (the paper's baseline with its tuned thresholds), `scripted` (a rule-free demo
 driver) and `random`. Anything else is read as a checkpoint: a `.ckpt` file or a
-`hybridhrl train --out` folder (its policy.ckpt). `evaluate`, `render`, `ceiling` and `oracle`
+`hybridhrl train --out` folder (its policy.ckpt). `evaluate`, `render` and `oracle`
 all resolve policies here.
 """
 

@@ -58,6 +58,13 @@ class DriverParams(eqx.Module):
     # A modelling choice, not a published figure: one driver in five.
     late_yield_share: float = 0.2  # [-], in [0, 1]
     late_yield_depth: float = 1.0  # [m] intrusion of the ego's box past the car's side
+    # Anticipation of a crossing ego: a driver does not brake for an ego that crosses its path
+    # (heading across the lane, not merging into it) and, at its current lateral speed, will
+    # have left the path this long before the car gets there. Post-encroachment times under
+    # 1-1.5 s count as serious conflicts in traffic-conflict studies (Allen, Shin & Cooper
+    # 1978; Peesapati et al. 2013), so drivers tolerate a clearance above that. inf turns
+    # anticipation off (every intrusion is a leader, as IDM alone has it).
+    clearance_time: float = 1.5  # [s]
 
     def __check_init__(self):
         o = "DriverParams"
@@ -71,6 +78,7 @@ class DriverParams(eqx.Module):
         _check_lower(o, "brake_cap", self.brake_cap, self.brake_cap_spread, 0.0, open_=True)
         check_range(o, "late_yield_share", self.late_yield_share, 0.0, 1.0)
         check_range(o, "late_yield_depth", self.late_yield_depth, 0.0)
+        check_range(o, "clearance_time", self.clearance_time, 0.0)
 
 
 def _concrete_or_none(x):

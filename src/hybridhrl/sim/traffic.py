@@ -32,6 +32,9 @@ from hybridhrl.sim.signal import GREEN, RED, YELLOW
 from hybridhrl.sim.vehicles import Vehicles
 
 LATERAL_MARGIN = 0.3  # [m] extra lateral clearance when deciding that the ego blocks a route
+CROSSING_SIN = 0.5  # |sin| of the heading difference above which the ego crosses a route
+#                    (over 30 deg; a lane change stays well below)
+MIN_CROSSING_SPEED = 0.5  # [m/s] lateral speed below which a crossing ego is not leaving
 REENTRY_DRIVERS = 0x0D21  # fold_in data for the drivers of re-entering cars (the key's older
 # draws, entry gap and desired speed, stay untouched)
 
@@ -117,7 +120,7 @@ def leader_gaps(layout: Layout, veh: Vehicles):
 
 
 def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoPose, ego_length, ego_width,
-                  yield_depth):
+                  yield_depth, clearance_time):
     """Gap and along-route speed of the ego for each vehicle whose path ahead it intrudes into.
 
     Args:
@@ -125,6 +128,8 @@ def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoPose, ego_length, ego_w
       yield_depth: (N,) how far the ego's box must reach past the car's side into its path
         before the car treats it as a leader [m]; -LATERAL_MARGIN reacts with that margin
         before any overlap, a late yielder's depth is `DriverParams.late_yield_depth`.
+      clearance_time: an ego crossing the path (heading across it) that will have left it
+        this long before the car arrives at its current speed is no leader [s].
 
     Returns (gap, ego_speed_along) of shape (N,), gap = FREE_GAP where the ego does not block.
     """
@@ -133,10 +138,18 @@ def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoPose, ego_length, ego_w
     c, s = jnp.abs(jnp.cos(dh)), jnp.abs(jnp.sin(dh))
     ego_half_across = 0.5 * ego_length * s + 0.5 * ego_width * c
     ego_half_along = 0.5 * ego_length * c + 0.5 * ego_width * s
-    blocks = jnp.abs(lat_e) < ego_half_across + 0.5 * veh.width - yield_depth
+    reach = ego_half_across + 0.5 * veh.width - yield_depth  # blocks while |lat| < reach
+    blocks = jnp.abs(lat_e) < reach
     ahead = s_e > veh.s
     gap = s_e - veh.s - ego_half_along - 0.5 * veh.length
-    gap = jnp.where(blocks & ahead, gap, idm.FREE_GAP)
+    # A crossing ego leaves the path at its lateral speed: through the side it moves towards.
+    v_lat = ego.speed * jnp.sin(dh)  # [m/s], + towards the route's left
+    to_leave = jnp.where(v_lat > 0.0, reach - lat_e, reach + lat_e)
+    leaves_in = to_leave / jnp.maximum(jnp.abs(v_lat), MIN_CROSSING_SPEED)
+    arrives_in = jnp.maximum(gap, 0.0) / jnp.maximum(veh.speed, 1e-3)
+    clears = (s > CROSSING_SIN) & (jnp.abs(v_lat) >= MIN_CROSSING_SPEED) & (
+        leaves_in + clearance_time < arrives_in)
+    gap = jnp.where(blocks & ahead & ~clears, gap, idm.FREE_GAP)
     return computed_once(gap, veh.length), computed_once(ego.speed * jnp.cos(dh), veh.length)
 
 
@@ -220,7 +233,8 @@ def step_traffic(
     ego = perceived_ego(ego_seen, drv.reaction_time, dt)
     depth = jnp.where(drv.late_yield, p.drivers.late_yield_depth, -LATERAL_MARGIN)
     gap_v, speed_v = leader_gaps(layout, veh)
-    gap_e, speed_e = ego_as_leader(layout, veh, ego, ego_length, ego_width, depth)
+    gap_e, speed_e = ego_as_leader(layout, veh, ego, ego_length, ego_width, depth,
+                                   p.drivers.clearance_time)
     gap_s = stop_line_gap(layout, veh, signals, drv.comfort_decel)
     gap = computed_once(jnp.minimum(jnp.minimum(gap_v, gap_e), gap_s), veh.length)
     lead_speed = jnp.where(gap == gap_v, speed_v, jnp.where(gap == gap_e, speed_e, 0.0))

@@ -1,10 +1,11 @@
-"""`hybridhrl ceiling`: how much of the test set some rule threshold setting solves.
+"""`hybridhrl oracle`: which test cases a careful driver can solve, and solve safely.
 
-    hybridhrl ceiling --scenario left-turn [--density 90] [--episodes 500] [--policy RUN_DIR]
+    hybridhrl oracle --scenario left-turn [--density D] [--episodes 500] [--policy RUN_DIR]
 
-Runs the rule at every point of the tuning grid on the test cases and reports the best single
-setting and the per-case oracle over all settings (`hybridhrl.evaluate.ceiling`); with
-`--policy` also where that policy's failures lie.
+Runs the privileged go-at-step-k family and the rule's whole threshold grid on the test
+cases (`hybridhrl.evaluate.oracle`): the share of cases some member solves, and solves without
+forcing a background car into a hard brake, and the indices of the cases none solves (render
+one with `hybridhrl render --case I`). With `--policy`, also where that policy's failures lie.
 """
 
 from __future__ import annotations
@@ -49,16 +50,16 @@ def run(args) -> int:
     out = None if args.out is None else check_output_file(args.out, (".json",))
 
     from hybridhrl._io import atomic_write_json
-    from hybridhrl.evaluate.ceiling import ceiling_rollouts, format_ceiling, rule_ceiling
+    from hybridhrl.evaluate.oracle import format_oracle, oracle_rollouts, solvability
     from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 
     episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
     seed = EVAL_SEED if args.seed is None else args.seed
-    total = ceiling_rollouts(name, with_policy=policy is not None)
-    with progress(total, f"ceiling {args.scenario}", unit="rollout") as bar:
-        res = rule_ceiling(name, params, episodes=episodes, seed=seed, policy=policy,
-                           progress=bar.update)
-    print(json.dumps(res, indent=2) if args.json else format_ceiling(res, args.policy))
+    total = oracle_rollouts(name, params, with_policy=policy is not None)
+    with progress(total, f"oracle {args.scenario}", unit="policy") as bar:
+        res = solvability(name, params, episodes=episodes, seed=seed, policy=policy,
+                          progress=bar.update)
+    print(json.dumps(res, indent=2) if args.json else format_oracle(res, args.policy))
     if out is not None:
         atomic_write_json(out, res)
         print(f"wrote {out}")

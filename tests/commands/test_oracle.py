@@ -1,4 +1,4 @@
-"""`hybridhrl ceiling`: every mistake (names, numbers, paths, checkpoints) refused in one line
+"""`hybridhrl oracle`: every mistake (names, numbers, paths, checkpoints) refused in one line
 before anything is compiled or written."""
 
 from __future__ import annotations
@@ -32,4 +32,4 @@ MISTAKES = [
 
 @pytest.mark.parametrize("argv, words", MISTAKES, ids=[" ".join(a) for a, _ in MISTAKES])
 def test_mistakes_are_refused_in_one_line(argv, words, refused, blocker, ckpts):
-    refused(["ceiling", *expand(argv, blocker=blocker, ckpts=ckpts)], words)
+    refused(["oracle", *expand(argv, blocker=blocker, ckpts=ckpts)], words)
