@@ -239,3 +239,20 @@ def test_a_crossing_ego_that_clears_in_time_is_no_leader(layout):
     assert _crossing_gap(layout, 10.0, 8.0, 5.0, jnp.pi / 2 - 0.35) < idm.FREE_GAP
     # and every intrusion when anticipation is off (the legacy world).
     assert _crossing_gap(layout, 10.0, 8.0, 5.0, 0.0, clearance=float("inf")) < idm.FREE_GAP
+
+
+def test_reentry_treats_a_slow_ego_in_the_lane_as_the_last_car(layout):
+    """A car does not enter at full speed a few metres behind a slow ego (with safe spawns)."""
+    from hybridhrl.sim.drivers import EgoPose
+
+    rid = route_id(SOUTH, STRAIGHT_INNER)
+    veh = cars(rid, [0.0], 0.0, valid=False, recycle=True)
+    x, y, h = pose_on_route(layout.routes, jnp.int32(rid), jnp.float32(30.0))
+    slow = EgoPose(x=x, y=y, heading=h, speed=jnp.float32(2.0))
+    alone = reenter(jax.random.PRNGKey(0), layout, veh, GREEN_ALL, P)
+    behind = reenter(jax.random.PRNGKey(0), layout, veh, GREEN_ALL, P, slow)
+    assert bool(alone.valid[0]) and bool(behind.valid[0])
+    assert float(behind.speed[0]) < float(alone.speed[0]) - 3.0
+    gap = 30.0 - 2.25 - 4.5 - 2.25  # ego centre 30 m up the route, both 4.5 m long
+    v = float(behind.speed[0])  # the stopping distance to the ego is kept
+    assert v * v / (2 * 1.75) - 2.0 ** 2 / (2 * 1.75) <= gap

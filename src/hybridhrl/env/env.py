@@ -28,7 +28,7 @@ from hybridhrl.env.state import EnvState
 from hybridhrl.scenarios import get_scenario
 from hybridhrl.scenarios.base import layout_of, uses_conflict_gaps
 from hybridhrl.sim.bicycle import step_bicycle
-from hybridhrl.sim.drivers import pose_history, push_pose
+from hybridhrl.sim.drivers import EgoPose, pose_history, push_pose
 from hybridhrl.sim.layout import Layout
 from hybridhrl.sim.signal import arm_signals
 from hybridhrl.sim.traffic import ego_induced_decel, reenter, step_traffic
@@ -104,7 +104,9 @@ class IntersectionEnv:
         seen = push_pose(state.ego_history, state.ego)  # index 0: the ego at the step's start
         veh = step_traffic(layout, state.vehicles, seen, params.ego.length, params.ego.width,
                            signals, params.traffic, params.dt)
-        veh = reenter(key, layout, veh, signals, params.traffic)
+        veh = reenter(key, layout, veh, signals, params.traffic,
+                      EgoPose(x=ego.x, y=ego.y, heading=ego.heading, speed=ego.speed),
+                      params.ego.length, params.ego.width)
         waiting = ego.speed < params.wait_speed
         state = EnvState(
             ego=ego,

@@ -280,7 +280,8 @@ def two_uniforms(key, n: int):
     return hi, lo
 
 
-def reenter(key, layout: Layout, veh: Vehicles, signals, p: TrafficParams) -> Vehicles:
+def reenter(key, layout: Layout, veh: Vehicles, signals, p: TrafficParams,
+            ego: EgoPose | None = None, ego_length=4.5, ego_width=1.8) -> Vehicles:
     """Let recycled empty slots re-enter at their route start when the lane entrance is clear.
 
     A waiting slot enters (with its rear bumper at the arm end, s = length / 2, at most one per
@@ -289,7 +290,9 @@ def reenter(key, layout: Layout, veh: Vehicles, signals, p: TrafficParams) -> Ve
     `draw_drivers`) and draws a new entry gap for its next trip. With `safe_spawn` it enters
     at the highest speed that keeps its stopping distance to that car and to a red stop line,
     capped for a turn (`spawn_speed_limit`); without, at the smaller of its desired speed and
-    that car's speed.
+    that car's speed. With `safe_spawn` and an `ego` (its pose now), the ego counts as the
+    last car of a lane whose route ahead it occupies: no car enters at full speed a few
+    metres behind a slow ego.
     """
     r = jax_tree_take(layout.routes, veh.route)
     n = veh.s.shape[-1]
@@ -301,10 +304,18 @@ def reenter(key, layout: Layout, veh: Vehicles, signals, p: TrafficParams) -> Ve
     # Speed of that last car (min over ties, without an argmin).
     last_speed = jnp.min(jnp.where(rear_in_lane == clearance[:, None], veh.speed[None, :],
                                    jnp.inf), axis=1)
+    s_enter = 0.5 * veh.length
+    if ego is not None:
+        at_entry = eqx.tree_at(lambda v: v.s, veh, jnp.broadcast_to(s_enter, veh.s.shape))
+        gap_e, along_e = ego_as_leader(layout, at_entry, ego, ego_length, ego_width,
+                                       jnp.full(n, -LATERAL_MARGIN), jnp.inf)
+        rear_ego = s_enter + 0.5 * veh.length + gap_e
+        use = p.safe_spawn & (gap_e < idm.FREE_GAP) & (rear_ego < clearance)
+        clearance = jnp.where(use, rear_ego, clearance)
+        last_speed = jnp.where(use, jnp.maximum(along_e, 0.0), last_speed)
     waiting = veh.recycle & ~veh.valid
     lower = jnp.tril(jnp.ones((n, n), bool), k=-1)
     blocked_by_lower = jnp.any(same_lane & lower & waiting[None, :], axis=1)
-    s_enter = 0.5 * veh.length
     enters = waiting & ~blocked_by_lower & (clearance - veh.length >= veh.entry_gap)
     u_speed, u_gap = two_uniforms(key, n)
     v_lo, v_hi = desired_speed_bounds(p.drivers)
