@@ -37,8 +37,8 @@ SCENES = {
 
 def legacy_params(scenario: str):
     """Params of `scenario` in the legacy world (plain defaults before LEGACY_WORLD existed)."""
-    legacy = getattr(params_module, "LEGACY_WORLD", {})
-    return params_module.default_params(scenario, **SCENES[scenario], **legacy)
+    legacy = getattr(params_module, "legacy_world", lambda s: SCENES[s])
+    return params_module.default_params(scenario, **legacy(scenario))
 
 
 def actions_for(key, steps: int = STEPS):

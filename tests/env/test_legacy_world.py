@@ -31,3 +31,10 @@ def test_the_default_world_is_not_the_legacy_one(stored):
     assert not np.array_equal(got["bg_s"], stored["go_straight/0/bg_s"])
     assert set(LEGACY_WORLD) <= set(__import__("hybridhrl.env.params", fromlist=["x"])
                                     .param_names())
+
+
+def test_legacy_scenes_are_the_stored_reference_scenes():
+    from hybridhrl.env.params import LEGACY_SCENES
+
+    for scenario, scene in ref.SCENES.items():
+        assert {k: LEGACY_SCENES[scenario][k] for k in scene} == scene

@@ -51,7 +51,7 @@ class ThreeLayer:
 
     def action(self, spec: AgentSpec, d: Decision, env_state, env_params, ctrl):
         """The PID layer tracking the chosen waypoint of the option's candidates."""
-        cands = waypoint_targets(spec.scenario, d.option, env_state, env_params, spec.grid)
+        cands = waypoint_targets(spec.scenario, d.option, env_state, env_params, spec.grid, ctrl)
         return waypoint_action(env_state, env_params, cands[d.waypoint], ctrl)
 
     def output_waypoint(self, d: Decision):
@@ -61,10 +61,10 @@ class ThreeLayer:
                       noise: ExplorationNoise) -> Decision:
         """The option's own waypoint, Gaussian-noised where `noisy`, snapped to the nearest
         candidate."""
-        wp = rule_waypoint(spec.scenario, option, env_state, env_params, spec.grid)
+        wp = rule_waypoint(spec.scenario, option, env_state, env_params, spec.grid, ctrl)
         scale = jnp.array([noise.waypoint_lateral, noise.waypoint_lateral, noise.waypoint_speed])
         wp = wp + jnp.where(noisy, 1.0, 0.0) * scale * jax.random.normal(key, (3,))
-        cands = waypoint_targets(spec.scenario, option, env_state, env_params, spec.grid)
+        cands = waypoint_targets(spec.scenario, option, env_state, env_params, spec.grid, ctrl)
         zero = i32(0)
         return Decision(option=option, throttle=zero, steer=zero,
                         waypoint=nearest_waypoint(cands, wp))

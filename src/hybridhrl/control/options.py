@@ -42,15 +42,16 @@ BOX_STOP_MARGIN = 5.5  # [m] WAIT's in-box stopping point: this far before the l
 STOP_OVERSHOOT = 1.0  # [m] a stopping point still holds this far past it
 STOPPABLE_DECEL = 6.0  # [m/s^2] a stopping point is skipped when stopping needs more than this
 LANE_CHANGE_LOOKAHEAD = 9.0  # [m] look-ahead of the merge at speed (smoothness)
-LANE_CHANGE_TIME = 1.2  # [s] below LANE_CHANGE_LOOKAHEAD / this speed the merge looks
-#                        ahead this many seconds, so a car standing behind a blocker can
-#                        still pull out (a 9 m look-ahead steers too gently for the few
-#                        metres of room it has)
+LANE_CHANGE_TIME = 1.2  # [s] below LANE_CHANGE_LOOKAHEAD / this speed the merge looks ahead
+#                        this many seconds (at least ControllerParams.merge_lookahead_min)
 CORRIDOR_MARGIN = 0.3  # [m] lateral clearance under which a car counts as in the ego's way
 
-# Ego car-following law (IDM).
-EGO_IDM = idm.IDMParams(max_accel=2.0, comfort_decel=3.0, max_decel=7.0, min_gap=8.0,
-                        time_headway=1.2, delta=4.0)
+def ego_idm(ctrl: ControllerParams) -> idm.IDMParams:
+    """Ego car-following law (IDM) of FOLLOW and LANE_CHANGE."""
+    return idm.IDMParams(max_accel=2.0, comfort_decel=3.0, max_decel=7.0,
+                         min_gap=ctrl.follow_min_gap, time_headway=1.2, delta=4.0)
+
+
 # While merging: cars still in the ego's corridor only stop it at the last moment.
 MERGE_IDM = idm.IDMParams(max_accel=2.0, comfort_decel=3.0, max_decel=7.0, min_gap=0.3,
                           time_headway=0.2, delta=4.0)
@@ -151,22 +152,24 @@ def lane_leader(layout: Layout, env_state, env_params, lane):
     return g_lane[i], v_north[i], g_corr[j], v_north[j]
 
 
-def straight_speed(option, layout: Layout, env_state, env_params):
+def straight_speed(option, layout: Layout, env_state, env_params, ctrl: ControllerParams):
     """FOLLOW / LANE_CHANGE speed profile (IDM behind the leaders) [m/s]."""
     ego = env_state.ego
     lane = target_lane(option, env_state, layout)
     g_lane, v_lane, g_corr, v_corr = lane_leader(layout, env_state, env_params, lane)
     v_follow = _idm_target(ego.speed, CRUISE_SPEED, jnp.minimum(g_lane, g_corr),
-                           jnp.where(g_lane <= g_corr, v_lane, v_corr), EGO_IDM)
-    v_lane_only = _idm_target(ego.speed, CRUISE_SPEED, g_lane, v_lane, EGO_IDM)
+                           jnp.where(g_lane <= g_corr, v_lane, v_corr), ego_idm(ctrl))
+    v_lane_only = _idm_target(ego.speed, CRUISE_SPEED, g_lane, v_lane, ego_idm(ctrl))
     v_corr_merge = _idm_target(ego.speed, CRUISE_SPEED, g_corr, v_corr, MERGE_IDM)
     v_merge = jnp.minimum(v_lane_only, v_corr_merge)
     return jnp.where(option == PROACTIVE, v_merge, v_follow)
 
 
 # ---------------------------------------------------------------------------- public API
-def reference_path_point(scenario_name: str, option, env_state, env_params, lookahead):
+def reference_path_point(scenario_name: str, option, env_state, env_params, lookahead,
+                         ctrl: ControllerParams | None = None):
     """Point (x, y, heading) on the option's reference path `lookahead` m ahead of the ego."""
+    ctrl = ControllerParams() if ctrl is None else ctrl
     name = check_scenario(scenario_name)
     layout = layout_of(env_params)
     ego = env_state.ego
@@ -174,14 +177,17 @@ def reference_path_point(scenario_name: str, option, env_state, env_params, look
         s = turn_s(layout, ego)
         return pose_on_route(layout.routes, jnp.int32(lt.EGO_ROUTE), s + lookahead)
     lane = target_lane(option, env_state, layout)
-    merge_ahead = jnp.minimum(LANE_CHANGE_LOOKAHEAD, LANE_CHANGE_TIME * ego.speed)
+    merge_ahead = jnp.minimum(LANE_CHANGE_LOOKAHEAD, jnp.maximum(ctrl.merge_lookahead_min,
+                                                                 LANE_CHANGE_TIME * ego.speed))
     ahead = jnp.where(option == PROACTIVE, jnp.maximum(lookahead, merge_ahead), lookahead)
     x = gs.lane_centre_x(layout, lane)
     return x, ego.y + ahead, jnp.full_like(ego.y, jnp.pi / 2)
 
 
-def option_target_speed(scenario_name: str, option, env_state, env_params):
+def option_target_speed(scenario_name: str, option, env_state, env_params,
+                        ctrl: ControllerParams | None = None):
     """Target speed [m/s] of the option's speed profile at the current state."""
+    ctrl = ControllerParams() if ctrl is None else ctrl
     name = check_scenario(scenario_name)
     layout = layout_of(env_params)
     ego = env_state.ego
@@ -189,7 +195,7 @@ def option_target_speed(scenario_name: str, option, env_state, env_params):
     if name == "left_turn":
         return jnp.where(option == PROACTIVE, go_speed(layout, ego, env_params),
                          wait_speed(layout, ego, env_params))
-    return straight_speed(option, layout, env_state, env_params)
+    return straight_speed(option, layout, env_state, env_params, ctrl)
 
 
 def option_action(scenario_name: str, option, env_state, env_params,
@@ -199,15 +205,17 @@ def option_action(scenario_name: str, option, env_state, env_params,
     ctrl = ControllerParams() if ctrl is None else ctrl
     ego = env_state.ego
     ld = lookahead_distance(ego, ctrl)
-    x, y, _ = reference_path_point(scenario_name, option, env_state, env_params, ld)
-    v = option_target_speed(scenario_name, option, env_state, env_params)
+    x, y, _ = reference_path_point(scenario_name, option, env_state, env_params, ld, ctrl)
+    v = option_target_speed(scenario_name, option, env_state, env_params, ctrl)
     return track_waypoint(ego, jnp.stack([x, y, v]), env_params.ego, ctrl, env_params.dt)
 
 
-def option_waypoint(scenario_name: str, option, env_state, env_params, lookahead):
+def option_waypoint(scenario_name: str, option, env_state, env_params, lookahead,
+                    ctrl: ControllerParams | None = None):
     """The option's own waypoint (3,) = (x, y, target speed)."""
-    x, y, _ = reference_path_point(scenario_name, option, env_state, env_params, lookahead)
-    v = option_target_speed(scenario_name, option, env_state, env_params)
+    x, y, _ = reference_path_point(scenario_name, option, env_state, env_params, lookahead,
+                                   ctrl)
+    v = option_target_speed(scenario_name, option, env_state, env_params, ctrl)
     return jnp.stack([x, y, v]).astype(jnp.float32)
 
 

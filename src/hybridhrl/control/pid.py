@@ -24,18 +24,27 @@ STOP_DECEL = 2.5  # [m/s^2] least braking applied when asked to stop (no creepin
 
 
 class ControllerParams(eqx.Module):
-    """Gains of the path and speed controllers (numeric leaves; vmappable)."""
+    """Gains of the path and speed controllers, and the options' car-following and merge
+    settings (numeric leaves; vmappable). `V1_CONTROLLER` is the setting of the v1 world."""
 
     lookahead_min: float = 2.0  # look-ahead distance at standstill [m]
     lookahead_time: float = 0.25  # look-ahead grows by speed * this [s]
     speed_gain: float = 1.0  # k_p of the speed loop [1/s]: accel = k_p (v_target - v)
     jerk_limit: float = 20.0  # rate limit of the commanded acceleration [m/s^3]
+    # FOLLOW / LANE_CHANGE stop this far behind their leader [m]: room to pull out past a
+    # stopped car (5 m left a car held behind a blocker unable to steer out).
+    follow_min_gap: float = 8.0
+    # The lane change looks ahead 1.2 s of speed, at least this far [m] and at most 9 m: from
+    # standstill it steers out sharply enough to pass a blocker (with 9 m it could not).
+    merge_lookahead_min: float = 0.0
 
     def __check_init__(self):
         check_range("ControllerParams", "lookahead_min", self.lookahead_min, MIN_LOOKAHEAD)
         check_range("ControllerParams", "lookahead_time", self.lookahead_time, 0.0)
         check_range("ControllerParams", "speed_gain", self.speed_gain, 0.0, low_open=True)
         check_range("ControllerParams", "jerk_limit", self.jerk_limit, 0.0, low_open=True)
+        check_range("ControllerParams", "follow_min_gap", self.follow_min_gap, 0.0)
+        check_range("ControllerParams", "merge_lookahead_min", self.merge_lookahead_min, 0.0)
 
 
 def lookahead_distance(ego: EgoState, ctrl: ControllerParams):
@@ -84,3 +93,7 @@ def track_waypoint(ego: EgoState, waypoint, ego_params: EgoParams, ctrl: Control
     throttle = speed_control(ego, waypoint[2], ego_params, ctrl, dt)
     steer = steer_to_point(ego, waypoint[0], waypoint[1], ego_params, ctrl)
     return jnp.stack([throttle, steer]).astype(jnp.float32)
+
+
+# The v1 world's option controllers (before the go-straight merge fix of issue 14).
+V1_CONTROLLER = ControllerParams(follow_min_gap=5.0, merge_lookahead_min=9.0)

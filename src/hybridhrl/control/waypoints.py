@@ -52,11 +52,12 @@ def num_waypoints(grid: WaypointGrid) -> int:
     return len(grid.lateral_offsets) * len(grid.speed_levels)
 
 
-def waypoint_targets(scenario_name: str, option, env_state, env_params, grid: WaypointGrid):
+def waypoint_targets(scenario_name: str, option, env_state, env_params, grid: WaypointGrid,
+                     ctrl: ControllerParams | None = None):
     """Candidate waypoints (K, 3) = (x [m], y [m], target speed [m/s]) of `option`."""
     x, y, h = options.reference_path_point(scenario_name, option, env_state, env_params,
-                                           grid.lookahead)
-    v_ref = options.option_target_speed(scenario_name, option, env_state, env_params)
+                                           grid.lookahead, ctrl)
+    v_ref = options.option_target_speed(scenario_name, option, env_state, env_params, ctrl)
     off = jnp.asarray(grid.lateral_offsets, jnp.float32)
     lev = jnp.asarray(grid.speed_levels, jnp.float32)
     px = x - jnp.sin(h) * off  # left normal of heading h is (-sin h, cos h)
@@ -83,6 +84,8 @@ def nearest_waypoint(candidates, waypoint):
     return jnp.argmin(dist).astype(jnp.int32)
 
 
-def rule_waypoint(scenario_name: str, option, env_state, env_params, grid: WaypointGrid):
+def rule_waypoint(scenario_name: str, option, env_state, env_params, grid: WaypointGrid,
+                  ctrl: ControllerParams | None = None):
     """The option's own waypoint (offset 0, its profile speed) at the grid's look-ahead (3,)."""
-    return options.option_waypoint(scenario_name, option, env_state, env_params, grid.lookahead)
+    return options.option_waypoint(scenario_name, option, env_state, env_params, grid.lookahead,
+                                   ctrl)

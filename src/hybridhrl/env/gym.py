@@ -257,7 +257,8 @@ class _Core:
             return jnp.asarray(cont, jnp.float32), option
         a = jnp.asarray(action, jnp.int32)
         option = a // self.num_waypoints
-        targets = waypoint_targets(self.scenario, option, state, self.params, self.grid)
+        targets = waypoint_targets(self.scenario, option, state, self.params, self.grid,
+                                   self.ctrl)
         cont = waypoint_action(state, self.params, targets[a % self.num_waypoints], self.ctrl)
         return jnp.asarray(cont, jnp.float32), option
 

@@ -238,6 +238,26 @@ LEGACY_WORLD = {
 }
 
 
+# The v1 world's scene settings: densities calibrated on the tuned rule's success rate alone
+# (docs/experiments.md, Calibration), 30 s episodes.
+LEGACY_SCENES = {
+    "left_turn": {"density": 90.0, "min_spacing": 8.0, "entry_gap_mean": 11.0,
+                  "max_steps": 300, "stuck_limit": 20.0},
+    "go_straight": {"ego_distance_min": 10.0, "ego_distance_max": 40.0, "ego_speed_max": 6.0,
+                    "density": 50.0, "entry_gap_mean": 15.5, "max_steps": 300,
+                    "stuck_limit": 20.0},
+}
+
+
+def legacy_world(scenario: str) -> dict:
+    """The overrides that turn `default_params(scenario)` into the v1 world (instant,
+    oracle-like background drivers at the v1 densities): `default_params(s, **legacy_world(s))`
+    reproduces its trajectories and rewards bit for bit."""
+    name = canonical_name(scenario)
+    check_choice("EnvConfig", "scenario", name, SCENARIO_NAMES)
+    return {**LEGACY_SCENES[name], **LEGACY_WORLD}
+
+
 def default_params(scenario: str = "left_turn", **overrides) -> EnvParams:
     """The calibrated defaults of `scenario`, with optional flat overrides."""
     name = canonical_name(scenario)
@@ -251,6 +271,7 @@ __all__ = [
     "EnvParams",
     "DriverParams",
     "EgoParams",
+    "LEGACY_SCENES",
     "LEGACY_WORLD",
     "IDMParams",
     "RewardParams",
@@ -258,6 +279,7 @@ __all__ = [
     "SignalParams",
     "TrafficParams",
     "default_params",
+    "legacy_world",
     "param_names",
     "replace_params",
 ]
