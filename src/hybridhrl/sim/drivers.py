@@ -167,19 +167,22 @@ def random_words(key, shape):
 def draw_drivers(key, p: DriverParams, idm: IDMParams, num: int) -> Drivers:
     """`num` independent drivers, shape (num,) each.
 
-    Two 32-bit words per driver (`random_words`): the six continuous quantities use 8 bits
-    each (256 levels over their range, e.g. 3 ms of reaction time; plenty for a behaviour
-    model), the late-yield draw 16 bits.
+    One 32-bit word per driver (`random_words`), split into fields: time headway 4 bits,
+    minimum gap, acceleration and comfortable deceleration 3 bits each, reaction time 5 bits,
+    braking cap 4 bits, late yielding 10 bits. Each continuous quantity takes the midpoints of
+    2^bits equal cells of its range (e.g. 32 reaction times 0.023 s apart, finer than the
+    0.1 s steps they are rounded to; headways 0.05 s apart): plenty for a behaviour model, and
+    a draw per slot and step is a sizeable share of re-entry on CPU.
     """
-    w = random_words(key, (2, num))
+    w = random_words(key, (num,))
     return Drivers(
-        time_headway=_spread(idm.time_headway, p.time_headway_spread, _unit(w[0], 0, 8)),
-        min_gap=_spread(idm.min_gap, p.min_gap_spread, _unit(w[0], 8, 8)),
-        max_accel=_spread(idm.max_accel, p.max_accel_spread, _unit(w[0], 16, 8)),
-        comfort_decel=_spread(idm.comfort_decel, p.comfort_decel_spread, _unit(w[0], 24, 8)),
-        reaction_time=_spread(p.reaction_time, p.reaction_time_spread, _unit(w[1], 0, 8)),
-        brake_cap=_spread(p.brake_cap, p.brake_cap_spread, _unit(w[1], 8, 8)),
-        late_yield=_unit(w[1], 16, 16) < p.late_yield_share,
+        time_headway=_spread(idm.time_headway, p.time_headway_spread, _unit(w, 0, 4)),
+        min_gap=_spread(idm.min_gap, p.min_gap_spread, _unit(w, 4, 3)),
+        max_accel=_spread(idm.max_accel, p.max_accel_spread, _unit(w, 7, 3)),
+        comfort_decel=_spread(idm.comfort_decel, p.comfort_decel_spread, _unit(w, 10, 3)),
+        reaction_time=_spread(p.reaction_time, p.reaction_time_spread, _unit(w, 13, 5)),
+        brake_cap=_spread(p.brake_cap, p.brake_cap_spread, _unit(w, 18, 4)),
+        late_yield=_unit(w, 22, 10) < p.late_yield_share,
     )
 
 
