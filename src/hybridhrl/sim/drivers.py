@@ -128,10 +128,14 @@ def _unit(bits, shift: int, width: int):
     return (field.astype(jnp.float32) + 0.5) * (1.0 / (1 << width))
 
 
-def _spread(centre, spread, u):
-    """Uniform on [centre - spread, centre + spread] from u in (0, 1); exactly `centre` when
-    the spread is 0."""
-    return centre + spread * (2.0 * u - 1.0)
+def _cells(bits, shift: int, width: int, centre, spread):
+    """The midpoints of 2^width equal cells of [centre - spread, centre + spread], picked by
+    the `width` bits of `bits` at `shift`: centre - spread + (2 field + 1) spread / 2^width,
+    as one multiply-add per value (the offset and step are scalars); exactly `centre` when the
+    spread is 0."""
+    field = ((bits >> shift) & ((1 << width) - 1)).astype(jnp.float32)
+    step = spread * (2.0 / (1 << width))
+    return (centre - spread + 0.5 * step) + step * field
 
 
 _WEYL = 0x9E3779B9  # 2^32 / golden ratio: the counter step of splitmix32
@@ -147,16 +151,27 @@ def _mix32(h):
     return h ^ (h >> 16)
 
 
-def random_words(key, shape):
-    """Pseudo-random uint32 words of `shape`: one threefry word from `key` seeds a Weyl
-    sequence mixed by murmur3's finalizer (splitmix32).
+def key_words(key):
+    """The two uint32 words of a PRNG key (a raw uint32[2] key or a typed key)."""
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        key = jax.random.key_data(key)
+    return key[..., 0], key[..., 1]
 
-    The threefry hash is a large share of a step on CPU: drawing two of its words per slot
-    for re-entering drivers every step cost more than the rest of re-entry (0.33 of 0.53
-    us per scene). This costs a few integer operations per word; the words are independent
-    enough for sampling driver parameters, and each key gives its own sequence.
+
+def random_words(key, salt: int, shape):
+    """Pseudo-random uint32 words of `shape` from `key` and a `salt` naming their use: the
+    key's two words and the salt hashed into a seed that starts a Weyl sequence mixed by
+    murmur3's finalizer (splitmix32). Draws of `key` itself (split, uniform, bits: the
+    threefry hash) are untouched.
+
+    The threefry hash is a large share of a step on CPU: each call is a loop of its own
+    (about 3 % of a step apiece), and two of its words per slot every step for re-entering
+    drivers cost more than the rest of re-entry. This costs a few integer operations per
+    word; the words are independent enough for sampling driver parameters (the keys come
+    from threefry splits), and each key and salt give their own sequence.
     """
-    seed = jax.random.bits(key, (), jnp.uint32)
+    k0, k1 = key_words(key)
+    seed = _mix32(k0 ^ _mix32(k1 ^ jnp.uint32(salt)))
     size = 1
     for d in shape:
         size *= d
@@ -164,8 +179,8 @@ def random_words(key, shape):
     return _mix32(seed + counter * jnp.uint32(_WEYL))
 
 
-def draw_drivers(key, p: DriverParams, idm: IDMParams, num: int) -> Drivers:
-    """`num` independent drivers, shape (num,) each.
+def draw_drivers(key, salt: int, p: DriverParams, idm: IDMParams, num: int) -> Drivers:
+    """`num` independent drivers from `key` and `salt` (`random_words`), shape (num,) each.
 
     One 32-bit word per driver (`random_words`), split into fields: time headway 4 bits,
     minimum gap, acceleration and comfortable deceleration 3 bits each, reaction time 5 bits,
@@ -174,14 +189,14 @@ def draw_drivers(key, p: DriverParams, idm: IDMParams, num: int) -> Drivers:
     0.1 s steps they are rounded to; headways 0.05 s apart): plenty for a behaviour model, and
     a draw per slot and step is a sizeable share of re-entry on CPU.
     """
-    w = random_words(key, (num,))
+    w = random_words(key, salt, (num,))
     return Drivers(
-        time_headway=_spread(idm.time_headway, p.time_headway_spread, _unit(w, 0, 4)),
-        min_gap=_spread(idm.min_gap, p.min_gap_spread, _unit(w, 4, 3)),
-        max_accel=_spread(idm.max_accel, p.max_accel_spread, _unit(w, 7, 3)),
-        comfort_decel=_spread(idm.comfort_decel, p.comfort_decel_spread, _unit(w, 10, 3)),
-        reaction_time=_spread(p.reaction_time, p.reaction_time_spread, _unit(w, 13, 5)),
-        brake_cap=_spread(p.brake_cap, p.brake_cap_spread, _unit(w, 18, 4)),
+        time_headway=_cells(w, 0, 4, idm.time_headway, p.time_headway_spread),
+        min_gap=_cells(w, 4, 3, idm.min_gap, p.min_gap_spread),
+        max_accel=_cells(w, 7, 3, idm.max_accel, p.max_accel_spread),
+        comfort_decel=_cells(w, 10, 3, idm.comfort_decel, p.comfort_decel_spread),
+        reaction_time=_cells(w, 13, 5, p.reaction_time, p.reaction_time_spread),
+        brake_cap=_cells(w, 18, 4, p.brake_cap, p.brake_cap_spread),
         late_yield=_unit(w, 22, 10) < p.late_yield_share,
     )
 

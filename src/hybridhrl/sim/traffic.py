@@ -32,8 +32,8 @@ from hybridhrl.sim.signal import GREEN, RED, YELLOW
 from hybridhrl.sim.vehicles import Vehicles
 
 LATERAL_MARGIN = 0.3  # [m] extra lateral clearance when deciding that the ego blocks a route
-REENTRY_DRIVERS = 0x0D21  # fold_in data for the drivers of re-entering cars (the key's older
-# draws, entry gap and desired speed, stay untouched)
+REENTRY_DRIVERS = 0x0D21  # `random_words` salt of re-entering drivers (the key's own draws,
+# entry gap and desired speed, stay untouched)
 
 
 class TrafficParams(eqx.Module):
@@ -296,7 +296,7 @@ def reenter(key, layout: Layout, veh: Vehicles, signals, p: TrafficParams) -> Ve
     v_lo, v_hi = desired_speed_bounds(p.drivers)
     new_v0 = v_lo + u_speed * (v_hi - v_lo)
     new_gap = p.entry_gap_min - jnp.log(u_gap) * (p.entry_gap_mean - p.entry_gap_min)
-    new_driver = draw_drivers(jax.random.fold_in(key, REENTRY_DRIVERS), p.drivers, p.idm, n)
+    new_driver = draw_drivers(key, REENTRY_DRIVERS, p.drivers, p.idm, n)
     ahead_speed = jnp.where(clearance < idm.FREE_GAP, last_speed, new_v0)
     # The new car as it would appear, to check its speed against the road ahead.
     arriving = eqx.tree_at(lambda v: (v.s, v.speed, v.desired_speed, v.driver), veh,
