@@ -18,8 +18,8 @@ from hybridhrl.sim.vehicles import Vehicles
 
 NUM_TARGETS = 3
 NO_LANE = -1
-SCENE_DRIVERS = 0x0D20  # fold_in data for the drivers of the initial scene (the scene key's
-# older draws stay untouched)
+SCENE_DRIVERS = 0x0D20  # `random_words` salt of the initial scene's drivers (the scene key's
+# own draws stay untouched)
 ALL_GREEN = (GREEN, GREEN, GREEN, GREEN)  # arm signals when a caller gives none
 CONFLICT_MODES = ("conflict", "conflict_time")  # observations built on Scenario.conflict_gaps
 
@@ -124,12 +124,11 @@ def scene_drivers(key, traffic, num: int):
     """Desired speeds (num,) and `Drivers` of the initial scene's `num` slots.
 
     The desired speeds use `key` itself (as before drivers had more than a desired speed);
-    the other quantities a key folded from it.
+    the other quantities `random_words` of it, which leave its own draws untouched.
     """
     lo, hi = desired_speed_bounds(traffic.drivers)
     v0 = jax.random.uniform(key, (num,), minval=lo, maxval=hi)
-    return v0, draw_drivers(jax.random.fold_in(key, SCENE_DRIVERS), traffic.drivers,
-                            traffic.idm, num)
+    return v0, draw_drivers(key, SCENE_DRIVERS, traffic.drivers, traffic.idm, num)
 
 
 def _shift(x, k: int, fill):
