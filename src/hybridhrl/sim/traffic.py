@@ -273,9 +273,9 @@ def reenter(key, layout: Layout, veh: Vehicles, signals, p: TrafficParams) -> Ve
     lane per step, the lowest index first) when the last car in its entry lane is at least
     `entry_gap` ahead of its front bumper. It brings a new driver (desired speed and
     `draw_drivers`) and draws a new entry gap for its next trip. With `safe_spawn` it enters
-    at the highest speed that keeps its stopping distance to that car and to a red stop line,
-    capped for a turn (`spawn_speed_limit`); without, at the smaller of its desired speed and
-    that car's speed.
+    at the highest speed that keeps its stopping distance (`idm.safe_speed`) to that car or,
+    when nearer, to a stop line the signal closes, capped for a turn (as `spawn_speed_limit`
+    does for a scene); without, at the smaller of its desired speed and that car's speed.
     """
     r = jax_tree_take(layout.routes, veh.route)
     n = veh.s.shape[-1]
@@ -298,13 +298,20 @@ def reenter(key, layout: Layout, veh: Vehicles, signals, p: TrafficParams) -> Ve
     new_gap = p.entry_gap_min - jnp.log(u_gap) * (p.entry_gap_mean - p.entry_gap_min)
     new_driver = draw_drivers(key, REENTRY_DRIVERS, p.drivers, p.idm, n)
     ahead_speed = jnp.where(clearance < idm.FREE_GAP, last_speed, new_v0)
-    # The new car as it would appear, to check its speed against the road ahead.
-    arriving = eqx.tree_at(lambda v: (v.s, v.speed, v.desired_speed, v.driver), veh,
-                           (s_enter, new_v0, new_v0, new_driver))
-    behind_last = idm.safe_speed(clearance - veh.length, ahead_speed, new_driver.min_gap,
-                                 new_driver.time_headway, new_driver.comfort_decel)
-    safe = jnp.minimum(spawn_speed_limit(layout, arriving, signals, p), behind_last)
-    speed = jnp.where(p.safe_spawn, safe, jnp.minimum(new_v0, ahead_speed))
+    # The nearer of the last car and a stop line the signal closes, as a leader of the new
+    # car (its front bumper at s = length), and its speed.
+    d = new_driver
+    to_line = layout.arm_length - layout.stop_line - veh.length
+    light = signals[veh.route // ROUTES_PER_ARM]
+    stops = ((light == RED) | ((light == YELLOW) & (to_line > new_v0**2 / (2.0 * d.comfort_decel)))
+             ) & (to_line > -0.5)
+    gap_car = clearance - veh.length
+    line_nearer = stops & (to_line < gap_car)
+    room = idm.safe_speed(jnp.where(line_nearer, to_line, gap_car),
+                          jnp.where(line_nearer, 0.0, ahead_speed), d.min_gap, d.time_headway,
+                          d.comfort_decel)
+    v_turn = turn_speed_cap(layout, veh.route, s_enter, new_v0, d.comfort_decel, p)
+    speed = jnp.where(p.safe_spawn, jnp.minimum(v_turn, room), jnp.minimum(new_v0, ahead_speed))
     driver = jax.tree_util.tree_map(lambda a, b: jnp.where(enters, a, b), new_driver, veh.driver)
     return eqx.tree_at(
         lambda v: (v.s, v.speed, v.accel, v.desired_speed, v.valid, v.entry_gap, v.driver,
