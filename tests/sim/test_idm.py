@@ -61,3 +61,46 @@ def test_params_reject_bad_values():
         IDMParams(max_accel=0.0)
     with pytest.raises(ValueError, match="IDMParams.time_headway"):
         IDMParams(time_headway=-1.0)
+
+
+def test_per_vehicle_constants_keep_the_closed_form_equilibrium():
+    """Arrays of T, s0, a, b (one per vehicle) broadcast like scalars."""
+    n = 40
+    k = jnp.arange(n) / (n - 1)
+    p = IDMParams(max_accel=1.0 + 0.5 * k, comfort_decel=1.5 + 0.5 * k[::-1],
+                  min_gap=1.5 + k, time_headway=1.0 + 0.8 * k)
+    v0 = 8.0 + 6.0 * k
+    v = 0.9 * v0 * k
+    gap = idm.equilibrium_gap(v, v0, p)
+    np.testing.assert_allclose(idm.idm_acceleration(v, v0, gap, jnp.zeros(n), p), 0.0,
+                               atol=1e-4)
+    # Each vehicle's own constants are used: vehicle i alone gives the same answer.
+    for i in (0, n // 2, n - 1):
+        pi = IDMParams(max_accel=float(p.max_accel[i]), comfort_decel=float(p.comfort_decel[i]),
+                       min_gap=float(p.min_gap[i]), time_headway=float(p.time_headway[i]))
+        np.testing.assert_allclose(
+            idm.idm_acceleration(v[i], v0[i], 0.8 * gap[i], 1.0, pi),
+            idm.idm_acceleration(v, v0, 0.8 * gap, jnp.ones(n), p)[i], rtol=1e-5)
+
+
+@pytest.mark.parametrize("v_ahead", [0.0, 3.0, 8.0, 20.0, float("inf")])
+def test_safe_speed_closed_form(v_ahead):
+    """safe_speed is the largest v with gap >= s0 + v T + max(v^2 - v_ahead^2, 0) / (2 b),
+    and IDM starting there (below its desired speed) asks for no more than b."""
+    s0, t, b, a = 2.0, 1.4, 1.75, 1.25
+    gap = jnp.linspace(0.0, 80.0, 81)
+    v = idm.safe_speed(gap, v_ahead, s0, t, b)
+
+    def need(v):
+        brake = np.maximum(v**2 - min(v_ahead, 1e9) ** 2, 0.0) / (2.0 * b)
+        return s0 + v * t + brake
+
+    v = np.asarray(v)
+    room = np.asarray(gap) >= s0
+    np.testing.assert_allclose(need(v)[room], np.asarray(gap)[room], rtol=1e-4, atol=1e-4)
+    assert np.all(v[~room] == 0.0) and np.all(v >= 0.0)
+    assert np.all(need(v + 0.05)[room] > np.asarray(gap)[room])
+    p = IDMParams(max_accel=a, comfort_decel=b, min_gap=s0, time_headway=t)
+    lead = min(v_ahead, 30.0)
+    acc = idm.idm_acceleration(jnp.asarray(v), 30.0, gap, jnp.asarray(v) - lead, p)
+    assert np.all(np.asarray(acc)[room & (v > 0.0) & (v <= 30.0)] >= -b - 1e-3)

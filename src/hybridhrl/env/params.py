@@ -18,8 +18,8 @@ from hybridhrl.sim.traffic import TrafficParams
 
 OBSERVATION_MODES = ("paper", "extended", "conflict", "conflict_time")
 MAX_VEHICLE_SLOTS = 64
-LANE_MARGIN = 1.0  # [m] a lane must be this much wider than the widest car: narrower lanes
-# put turning background cars onto their neighbours (overlaps in most episodes at 2.6 m)
+LANE_MARGIN = 1.0  # [m] a lane must be this much wider than the widest car (narrower lanes put
+# turning background cars onto their neighbours: overlaps in 18 % of episodes at 2.6 m)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,9 +128,15 @@ class EnvParams(eqx.Module):
         smallest_gap = np.asarray(self.traffic.idm.min_gap) - np.asarray(d.min_gap_spread)
         check_range("SceneParams", "min_spacing", sc.min_spacing,
                     np.max(np.asarray(sc.vehicle_length) + smallest_gap), low_open=True)
+        # Lanes wider than the widest car plus a margin, and wide enough that a background car
+        # turning right (radius half a lane) keeps its box out of the inner lane:
+        # sqrt((w/2 + W/2)^2 + (L/2)^2) < 3w/2 - W/2, i.e. w > W/2 + sqrt(W^2/4 + L^2/8).
         widest = np.maximum(np.asarray(sc.vehicle_width), np.asarray(self.ego.width))
-        check_range("EnvParams", "lane_width", self.lane_width, np.max(widest) + LANE_MARGIN,
-                    10.0, low_open=True)
+        half_w, half_l = 0.5 * np.asarray(sc.vehicle_width), 0.5 * np.asarray(sc.vehicle_length)
+        turning = half_w + np.sqrt(half_w**2 + 0.5 * half_l**2)
+        check_range("EnvParams", "lane_width", self.lane_width,
+                    float(np.max(np.maximum(widest + LANE_MARGIN, turning))), 10.0,
+                    low_open=True)
 
 
 def _concrete_all(*trees) -> bool:

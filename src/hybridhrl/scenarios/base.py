@@ -11,10 +11,11 @@ import jax.numpy as jnp
 from hybridhrl._checks import check_choice, check_range
 from hybridhrl.sim import idm
 from hybridhrl.sim.bicycle import EgoParams, EgoState
+from hybridhrl.sim.collision import boxes_overlap
 from hybridhrl.sim.drivers import Drivers, desired_speed_bounds, draw_drivers
 from hybridhrl.sim.layout import Layout
 from hybridhrl.sim.signal import GREEN
-from hybridhrl.sim.vehicles import Vehicles
+from hybridhrl.sim.vehicles import Vehicles, vehicle_poses
 
 NUM_TARGETS = 3
 NO_LANE = -1
@@ -163,6 +164,23 @@ def chain_start_speeds(s, v_free, length, driver: Drivers, safe, lanes: int = 2)
 
     settled = jax.lax.fori_loop(0, -(-m // lanes), settle, v_free)
     return jnp.where(safe, settled, legacy)
+
+
+def without_overlaps(layout: Layout, veh: Vehicles):
+    """Valid mask with every car removed whose box overlaps a valid car in a lower slot,
+    shape (N,): no two remaining cars overlap.
+
+    Spacing along the routes keeps straight chains apart, but long or wide cars in the tight
+    turns of narrow lanes (a right turn's radius is half a lane) sweep over their neighbours.
+    A removed car that recycles waits to re-enter. One (N, N) box test per scene at reset.
+    """
+    x, y, h = vehicle_poses(layout, veh)
+    col, row = (lambda a: a[None, :]), (lambda a: a[:, None])
+    hit = boxes_overlap(row(x), row(y), row(h), row(veh.length), row(veh.width),
+                        col(x), col(y), col(h), col(veh.length), col(veh.width))
+    n = veh.s.shape[-1]
+    lower = jnp.tril(jnp.ones((n, n), bool), k=-1)  # (i, j): j < i
+    return veh.valid & ~jnp.any(hit & lower & col(veh.valid), axis=1)
 
 
 def nearest_by(key_values, mask, k: int = NUM_TARGETS):

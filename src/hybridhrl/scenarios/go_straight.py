@@ -89,7 +89,10 @@ class GoStraight:
             u < scene.blocked_left_prob, 0,
             jnp.where(u < scene.blocked_left_prob + scene.blocked_right_prob, 1, NO_LANE),
         ).astype(jnp.int32)
-        dist = jax.random.uniform(k_d, (), minval=scene.ego_distance_min,
+        # Behind the blocker in its lane the ego starts clear of it (a long blocker reaches
+        # past ego_distance_min; 0.5 m is the clearance kept).
+        behind = jnp.where(blocked == start_lane, scene.vehicle_length + 0.5, 0.0)
+        dist = jax.random.uniform(k_d, (), minval=jnp.maximum(scene.ego_distance_min, behind),
                                   maxval=scene.ego_distance_max)
         speed = jax.random.uniform(k_v, (), minval=scene.ego_speed_min, maxval=scene.ego_speed_max)
         ego_y = -(layout.stop_line + dist + 0.5 * ego_p.length)

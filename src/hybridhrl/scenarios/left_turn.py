@@ -30,6 +30,7 @@ from hybridhrl.scenarios.base import (
     scene_drivers,
     spaced_chain,
     uses_conflict_gaps,
+    without_overlaps,
 )
 from hybridhrl.sim.bicycle import EgoParams, EgoState, make_ego
 from hybridhrl.sim.layout import (
@@ -145,7 +146,8 @@ class LeftTurn:
         v_free = jnp.where(traffic.safe_spawn,
                            spawn_speed_limit(layout, veh, jnp.asarray(signals), traffic), v0)
         speed = chain_start_speeds(s, v_free, scene.vehicle_length, driver, traffic.safe_spawn)
-        veh = eqx.tree_at(lambda v: v.speed, veh, speed)
+        veh = eqx.tree_at(lambda v: (v.speed, v.valid), veh,
+                          (speed, without_overlaps(layout, veh)))
         task = Task(start_lane=jnp.int32(0), blocked_lane=jnp.int32(NO_LANE))
         return ego, veh, task
 
