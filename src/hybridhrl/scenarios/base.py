@@ -11,15 +11,16 @@ import jax.numpy as jnp
 from hybridhrl._checks import check_choice, check_range
 from hybridhrl.sim import idm
 from hybridhrl.sim.bicycle import EgoParams, EgoState
+from hybridhrl.sim.collision import boxes_overlap
 from hybridhrl.sim.drivers import Drivers, desired_speed_bounds, draw_drivers
 from hybridhrl.sim.layout import Layout, make_layout
 from hybridhrl.sim.signal import GREEN
-from hybridhrl.sim.vehicles import Vehicles
+from hybridhrl.sim.vehicles import Vehicles, vehicle_poses
 
 NUM_TARGETS = 3
 NO_LANE = -1
-SCENE_DRIVERS = 0x0D20  # fold_in data for the drivers of the initial scene (the scene key's
-# older draws stay untouched)
+SCENE_DRIVERS = 0x0D20  # `random_words` salt of the initial scene's drivers (the scene key's
+# own draws stay untouched)
 ALL_GREEN = (GREEN, GREEN, GREEN, GREEN)  # arm signals when a caller gives none
 CONFLICT_MODES = ("conflict", "conflict_time")  # observations built on Scenario.conflict_gaps
 
@@ -129,12 +130,11 @@ def scene_drivers(key, traffic, num: int):
     """Desired speeds (num,) and `Drivers` of the initial scene's `num` slots.
 
     The desired speeds use `key` itself (as before drivers had more than a desired speed);
-    the other quantities a key folded from it.
+    the other quantities `random_words` of it, which leave its own draws untouched.
     """
     lo, hi = desired_speed_bounds(traffic.drivers)
     v0 = jax.random.uniform(key, (num,), minval=lo, maxval=hi)
-    return v0, draw_drivers(jax.random.fold_in(key, SCENE_DRIVERS), traffic.drivers,
-                            traffic.idm, num)
+    return v0, draw_drivers(key, SCENE_DRIVERS, traffic.drivers, traffic.idm, num)
 
 
 def _shift(x, k: int, fill):
@@ -169,6 +169,23 @@ def chain_start_speeds(s, v_free, length, driver: Drivers, safe, lanes: int = 2)
 
     settled = jax.lax.fori_loop(0, -(-m // lanes), settle, v_free)
     return jnp.where(safe, settled, legacy)
+
+
+def without_overlaps(layout: Layout, veh: Vehicles):
+    """Valid mask with every car removed whose box overlaps a valid car in a lower slot,
+    shape (N,): no two remaining cars overlap.
+
+    Spacing along the routes keeps straight chains apart, but long or wide cars in the tight
+    turns of narrow lanes (a right turn's radius is half a lane) sweep over their neighbours.
+    A removed car that recycles waits to re-enter. One (N, N) box test per scene at reset.
+    """
+    x, y, h = vehicle_poses(layout, veh)
+    col, row = (lambda a: a[None, :]), (lambda a: a[:, None])
+    hit = boxes_overlap(row(x), row(y), row(h), row(veh.length), row(veh.width),
+                        col(x), col(y), col(h), col(veh.length), col(veh.width))
+    n = veh.s.shape[-1]
+    lower = jnp.tril(jnp.ones((n, n), bool), k=-1)  # (i, j): j < i
+    return veh.valid & ~jnp.any(hit & lower & col(veh.valid), axis=1)
 
 
 def nearest_by(key_values, mask, k: int = NUM_TARGETS):
