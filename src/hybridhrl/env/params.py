@@ -137,16 +137,20 @@ def _concrete_all(*trees) -> bool:
     return not any(isinstance(x, jax.core.Tracer) for x in leaves)
 
 
-# Density calibration (hybridhrl.evaluate.sweep, thresholds re-tuned per density on the tuning
-# seeds): the default densities are those at which the tuned rule baseline lands near the
-# paper's success rates (left turn ~52 %, go straight ~80 %). `entry_gap_mean` is tied to the
-# density (1000 / density - vehicle length, at least entry_gap_min + 1 m) so that re-entering
-# traffic keeps the initial density. The sweeps are stored in hybridhrl/configs/rule_*.json;
-# what they measured is in docs/experiments.md (Calibration).
+# Calibration (docs/calibration.md; `hybridhrl sweep --tune --oracle`): the densities are the
+# highest of the sweep at which the solvability oracle solves at least 99 % of the 500 test cases
+# without forcing a hard brake, both near 450 veh/h/lane (left turn 10 veh/km/lane: 452, safely
+# solvable 99.6 %; go straight 20: 443, 99.6 %). `entry_gap_mean` is tied to the density
+# (1000 / density - vehicle length) so that re-entering traffic keeps the initial density.
+# Episodes last up to 60 s (stuck after 50 s of waiting): with human gap acceptance a careful
+# left turn may wait for a long gap. Go-straight egos start at least 15 m behind the stop line
+# (where a blocker stands): closer, at up to 6 m/s, no lane change around the blocker exists.
 _SCENARIO_DEFAULTS = {
-    "left_turn": {"density": 90.0, "min_spacing": 8.0, "entry_gap_mean": 11.0},
-    "go_straight": {"ego_distance_min": 10.0, "ego_distance_max": 40.0, "ego_speed_max": 6.0,
-                    "density": 50.0, "entry_gap_mean": 15.5},
+    "left_turn": {"density": 10.0, "min_spacing": 8.0, "entry_gap_mean": 95.5,
+                  "max_steps": 600, "stuck_limit": 50.0},
+    "go_straight": {"ego_distance_min": 15.0, "ego_distance_max": 40.0, "ego_speed_max": 6.0,
+                    "density": 20.0, "entry_gap_mean": 45.5, "max_steps": 600,
+                    "stuck_limit": 50.0},
 }
 
 
