@@ -315,7 +315,8 @@ def test_step_batch_equals_vmapped_auto_reset(params_batched):
     env = IntersectionEnv("left_turn")
     auto = AutoReset(env)
     batch, steps = 64, 24
-    base = replace_params(env.default_params, max_steps=7)
+    # Dense traffic, so that some episodes end before the step limit (the compacted branch).
+    base = replace_params(env.default_params, max_steps=7, density=90.0, entry_gap_mean=11.0)
     if params_batched:
         params = stack_params([replace_params(base, max_steps=5 + i % 4) for i in range(batch)])
         p_axis = 0

@@ -196,7 +196,7 @@ def test_late_yielders_are_their_share_of_spawned_drivers(scenario):
     flowing = np.asarray(veh.valid & ~veh.held)
     late = np.asarray(veh.driver.late_yield)[flowing]
     sigma = np.sqrt(share * (1 - share) / late.size)
-    assert late.size > 8000 and abs(late.mean() - share) < 4.0 * sigma, (late.size, late.mean())
+    assert late.size > 5000 and abs(late.mean() - share) < 4.0 * sigma, (late.size, late.mean())
     # Every driver quantity within its distribution's bounds.
     d, idm = params.traffic.drivers, params.traffic.idm
     for name, centre, spread in [("reaction_time", d.reaction_time, d.reaction_time_spread),

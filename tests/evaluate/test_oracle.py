@@ -69,7 +69,8 @@ def test_a_car_parked_in_the_exit_lane_makes_the_case_unsolvable(left_turn):
 
 
 def test_switch_steps_span_the_episode_but_its_last_100_steps():
-    assert oracle.switch_steps_of(default_params("left_turn")) == tuple(range(0, 201, 5))
+    p = default_params("left_turn")
+    assert oracle.switch_steps_of(p) == tuple(range(0, int(p.max_steps) - 99, 5))
     assert oracle.switch_steps_of(default_params("left_turn", max_steps=150))[-1] == 50
 
 

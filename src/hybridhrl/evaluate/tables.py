@@ -1,7 +1,9 @@
 """The paper's results tables (Tables I and II): layout and the paper's own numbers.
 
 Columns: Behavior / Throttle / Steering reward (means), Step (mean), then the four outcome
-rates Collision / Out of Road / Timeout / Success in percent.
+rates Collision / Out of Road / Timeout / Success in percent, and ours: Forced brake (episodes
+in which a background car braked harder than `hard_brake` for the ego) and Safe success
+(success without a forced brake); the paper has no such columns ("-").
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ COLUMNS = (
     ("off_road", "Out of Road", "rate"),
     ("timeout", "Timeout", "rate"),
     ("success", "Success", "rate"),
+    ("forced_brake", "Forced brake", "rate"),
+    ("safe_success", "Safe success", "rate"),
 )
 
 # The paper's Tables I (left turn) and II (go straight); rates as fractions.
