@@ -10,6 +10,7 @@
     hybridhrl oracle ...      which test cases a careful driver can solve, and solve safely
     hybridhrl results ...     results table (markdown) over training runs
     hybridhrl tensorboard ... export a run's curves.csv as TensorBoard events
+    hybridhrl reproduce ...   the paper's tables and figures in one folder (report.md)
 
 Adding a command: write `hybridhrl/commands/<name>.py` with `add_arguments(parser)` and
 `run(args) -> int`, and add one line to `COMMANDS`. A command's module is imported only when
@@ -53,6 +54,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                 "markdown results table over training runs and evaluation JSONs"),
     "tensorboard": ("hybridhrl.commands.tensorboard",
                     "export a training run's curves.csv as TensorBoard events"),
+    "reproduce": ("hybridhrl.commands.reproduce",
+                  "train and evaluate the paper's comparison; write its tables and figures"),
 }
 
 

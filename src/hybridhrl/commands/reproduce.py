@@ -1,0 +1,56 @@
+"""`hybridhrl reproduce`: the paper's tables and figures in one folder.
+
+    hybridhrl reproduce [--preset smoke|quick|paper] [--seeds N] [--out DIR] [--episodes N]
+
+Trains what is missing of the plan (rule, 2-layer, 3-layer, flat DDQN and the 2-layer agent
+without heuristic exploration, on both scenarios), evaluates every run on the test cases and
+writes DIR/report.md with Tables I and II (95 % bootstrap intervals over seeds, the paper's rows
+beside ours) and the training-curve figures. Rerun the same command to continue an interrupted
+reproduction; finished runs are reused.
+"""
+
+from __future__ import annotations
+
+from hybridhrl.commands import (
+    EPISODES_MAX,
+    UserError,
+    check_output_dir,
+    int_in,
+    progress,
+)
+
+PRESETS = ("smoke", "quick", "paper")  # kept equal to report.plan.PRESETS by a test
+
+
+def add_arguments(parser):
+    parser.add_argument("--preset", choices=PRESETS, default="quick",
+                        help="training preset of every learned run (default: quick)")
+    parser.add_argument("--seeds", type=int_in(1, 64), default=None, metavar="N",
+                        help="seeds per learned method (default: smoke 2, quick 5, paper 10)")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="reproduction folder (default: reproduce-PRESET)")
+    parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
+                        help="test cases per evaluation (default: 500, the paper's)")
+
+
+def run(args) -> int:
+    from hybridhrl.evaluate.seeds import NUM_TEST_CASES
+    from hybridhrl.report.plan import make_plan
+    from hybridhrl.report.reproduce import check_folder, manifest, reproduce
+
+    out = check_output_dir(args.out or f"reproduce-{args.preset}", what="--out folder")
+    episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
+    plan = make_plan(args.preset, args.seeds)
+    try:
+        check_folder(out, manifest(args.preset, plan[0].seeds, episodes))
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    with progress(len(plan), f"reproduce {args.preset}", unit="run") as bar:
+        def told(run, trained):
+            bar.set_postfix_str(f"{run.scenario}/{run.method} {'done' if trained else 'reused'}")
+            bar.update(1)
+
+        report = reproduce(args.preset, out, seeds=args.seeds, episodes=episodes,
+                           progress=told)
+    print(f"wrote {report}")
+    return 0

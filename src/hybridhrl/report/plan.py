@@ -1,0 +1,67 @@
+"""The plan of a reproduction: which methods run on which scenario, with how many seeds.
+
+Every method of the paper's comparison runs on both scenarios: the rule baseline (evaluated,
+not trained), the two- and three-layer HybridHRL agents, flat Double DQN and the two-layer
+agent without heuristic exploration (the ablation). Each learned method trains its N seeds
+side by side in one process (`hybridhrl train --seeds N`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+SCENARIOS = ("left_turn", "go_straight")
+METHODS = ("rule", "hybrid2", "hybrid3", "ddqn", "hybrid2-noheur")
+PRESETS = ("smoke", "quick", "paper")
+DEFAULT_SEEDS = {"smoke": 2, "quick": 5, "paper": 10}
+MIN_REPORTED_SEEDS = 5  # below this, the report says its intervals are indicative only
+
+# How the report names a method (and the paper's row it stands beside, per scenario).
+LABELS = {"rule": "rule", "hybrid2": "HybridHRL 2-layer", "hybrid3": "HybridHRL 3-layer",
+          "ddqn": "flat Double DQN", "hybrid2-noheur": "2-layer, no heuristic exploration"}
+PAPER_ROW = {
+    "left_turn": {"rule": "Rule", "hybrid2": "HybridHRL"},
+    "go_straight": {"rule": "Rule", "hybrid2": "HybridHRL 2-layer",
+                    "hybrid3": "HybridHRL 3-layer"},
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannedRun:
+    """One row of the plan: `method` on `scenario`; learned methods train `seeds` seeds."""
+
+    scenario: str
+    method: str
+    preset: str
+    seeds: int
+
+    @property
+    def trains(self) -> bool:
+        return self.method != "rule"
+
+    @property
+    def folder(self) -> Path:
+        """Where the run lives, relative to the reproduction folder."""
+        return Path("runs") / self.scenario / self.method
+
+    @property
+    def label(self) -> str:
+        return LABELS[self.method]
+
+
+def make_plan(preset: str, seeds: int | None = None, scenarios=SCENARIOS,
+              methods=METHODS) -> tuple[PlannedRun, ...]:
+    """The runs of a reproduction, scenario by scenario in `methods` order."""
+    if preset not in PRESETS:
+        raise ValueError(f"preset = {preset!r} must be one of {', '.join(PRESETS)}")
+    n = DEFAULT_SEEDS[preset] if seeds is None else int(seeds)
+    if n < 1:
+        raise ValueError(f"seeds = {seeds!r} must be >= 1")
+    for s in scenarios:
+        if s not in SCENARIOS:
+            raise ValueError(f"scenario = {s!r} must be one of {', '.join(SCENARIOS)}")
+    for m in methods:
+        if m not in METHODS:
+            raise ValueError(f"method = {m!r} must be one of {', '.join(METHODS)}")
+    return tuple(PlannedRun(s, m, preset, n) for s in scenarios for m in methods)

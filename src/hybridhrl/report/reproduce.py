@@ -1,0 +1,215 @@
+"""Run a reproduction plan into one folder and write its report.
+
+    DIR/reproduce.json        what this folder reproduces: version, preset, seeds, cases, world
+    DIR/runs/<scenario>/rule/eval.json          the rule on the test cases
+    DIR/runs/<scenario>/<method>/               a `hybridhrl train --out` folder per method
+    DIR/report.md, DIR/fig_*.png                the tables and figures
+
+Finished runs are reused and an unfinished training resumes from its `state.ckpt`, so an
+interrupted reproduction continues where it stopped and a second call over a finished folder
+trains nothing. A folder written for another preset, seed count, number of cases, world or
+version is refused (ValueError), never overwritten.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import subprocess
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+
+from hybridhrl import __version__
+from hybridhrl._io import atomic_write_json, atomic_write_text
+from hybridhrl.env.params import default_params
+from hybridhrl.evaluate.calibration import measured_flow
+from hybridhrl.evaluate.harness import evaluate_policy
+from hybridhrl.evaluate.policies import load_policy
+from hybridhrl.evaluate.seeds import NUM_TEST_CASES, train_seed
+from hybridhrl.evaluate.tables import COLUMNS
+from hybridhrl.report import figures
+from hybridhrl.report.plan import MIN_REPORTED_SEEDS, SCENARIOS, PlannedRun, make_plan
+from hybridhrl.report.tables import beats_baselines, comparisons, scenario_table
+from hybridhrl.train.config import load_preset
+from hybridhrl.train.driver import run_training
+from hybridhrl.train.logs import curve_rows
+
+MANIFEST = "reproduce.json"
+MANIFEST_VERSION = 1
+METRIC_KEYS = tuple(k for k, _, _ in COLUMNS)
+
+
+def world_fingerprint() -> dict:
+    """Every default parameter of both scenarios, as {scenario: {path: value}}."""
+    out = {}
+    for s in SCENARIOS:
+        leaves = jax.tree_util.tree_flatten_with_path(default_params(s))[0]
+        out[s] = {jax.tree_util.keystr(p): float(v) for p, v in leaves}
+    return out
+
+
+def manifest(preset: str, seeds: int, episodes: int) -> dict:
+    return {"format_version": MANIFEST_VERSION, "hybridhrl": __version__, "preset": preset,
+            "seeds": int(seeds), "episodes": int(episodes), "world": world_fingerprint()}
+
+
+def check_folder(out: Path, wanted: dict) -> None:
+    """ValueError unless `out` is new, empty, or a reproduction of exactly `wanted`."""
+    path = out / MANIFEST
+    if not path.is_file():
+        if out.is_dir() and any(out.iterdir()):
+            raise ValueError(f"--out {str(out)!r} is not empty and holds no {MANIFEST}: "
+                             "choose a new folder")
+        return
+    try:
+        have = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{str(path)!r} is not readable JSON ({err})") from None
+    for key in ("format_version", "hybridhrl", "preset", "seeds", "episodes"):
+        if have.get(key) != wanted[key]:
+            raise ValueError(f"--out {str(out)!r} holds a reproduction with {key} = "
+                             f"{have.get(key)!r}, not {wanted[key]!r}: choose a new folder")
+    if have.get("world") != wanted["world"]:
+        raise ValueError(f"--out {str(out)!r} holds a reproduction of another world (its "
+                         "default parameters differ): choose a new folder")
+
+
+def run_done(folder: Path, run: PlannedRun) -> bool:
+    if not run.trains:
+        return (folder / "eval.json").is_file()
+    summary = folder / "summary.json"
+    if not summary.is_file():
+        return False
+    doc = json.loads(summary.read_text(encoding="utf-8"))
+    return bool(doc.get("finished")) and bool(doc.get("final_eval"))
+
+
+def execute(run: PlannedRun, folder: Path, episodes: int) -> None:
+    """Evaluate the rule, or train (resuming) the learned method, into `folder`."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if not run.trains:
+        doc = evaluate_policy(run.scenario, load_policy("rule", run.scenario),
+                              policy_name="rule", episodes=episodes)
+        doc.pop("records", None)
+        atomic_write_json(folder / "eval.json", doc)
+        return
+    config = load_preset(run.preset, scenario=run.scenario, agent=run.method,
+                         num_seeds=run.seeds)
+    run_training(config, folder, seed=train_seed(0),
+                 resume=(folder / "state.ckpt").is_file(), progress=False,
+                 test_cases=episodes, log=lambda *_: None)
+
+
+def per_seed_metrics(folder: Path, run: PlannedRun) -> dict:
+    """{metric: [value per seed]} of a finished run (the rule: one value)."""
+    if not run.trains:
+        m = json.loads((folder / "eval.json").read_text(encoding="utf-8"))["metrics"]
+        return {k: [float(m[k])] for k in METRIC_KEYS if m.get(k) is not None}
+    ev = json.loads((folder / "summary.json").read_text(encoding="utf-8"))["final_eval"]
+    return {k: [float(x) for x in ev[k]["per_seed"]] for k in METRIC_KEYS if k in ev}
+
+
+def wall_of(folder: Path, run: PlannedRun) -> float:
+    name = "eval.json" if not run.trains else "summary.json"
+    doc = json.loads((folder / name).read_text(encoding="utf-8"))
+    return float(doc.get("wall_time_s" if not run.trains else "wall_s", 0.0))
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=10, cwd=Path(__file__).parent,
+                              check=True).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def write_figures(out: Path, plan, runs_dir: Path) -> list[tuple[str, str]]:
+    """The figures whose runs are in the plan; [(file name, caption)]."""
+    made = []
+    by = {(r.scenario, r.method): r for r in plan if r.trains}
+    lt = by.get(("left_turn", "hybrid2"))
+    if lt is not None:
+        rows = curve_rows(runs_dir / lt.folder)
+        figures.rates_figure(out / "fig_lt_succ.png", rows,
+                             "Left turn, HybridHRL 2-layer: held-out rates")
+        figures.rewards_figure(out / "fig_lt_reward.png", rows,
+                               "Left turn, HybridHRL 2-layer: per-layer rewards")
+        made += [("fig_lt_succ.png", figures.FIGURES["fig_lt_succ"]),
+                  ("fig_lt_reward.png", figures.FIGURES["fig_lt_reward"])]
+    gs = {r.label: curve_rows(runs_dir / r.folder) for (s, _), r in by.items()
+          if s == "go_straight"}
+    if gs:
+        figures.comparison_figure(out / "fig_comparison.png", gs,
+                                  "Go straight: held-out success during training")
+        made.append(("fig_comparison.png", figures.FIGURES["fig_comparison"]))
+    return made
+
+
+def write_report(out: Path, plan, info: dict) -> Path:
+    """DIR/report.md from the finished runs of `plan`."""
+    lines = [f"# HybridHRL reproduction (`{info['preset']}` preset)", "",
+             f"Written {info['date']} by hybridhrl {__version__} (commit {info['commit']}); "
+             f"{info['seeds']} seed(s) per learned method, {info['episodes']} test cases, "
+             "each learned row the single shipped policy of each seed (the paper's setting).",
+             ""]
+    if info["seeds"] < MIN_REPORTED_SEEDS:
+        lines += [f"With fewer than {MIN_REPORTED_SEEDS} seeds the intervals below are "
+                  "indicative only.", ""]
+    lines += ["World: the defaults (`hybridhrl.env.params.default_params`): "
+              + "; ".join(f"{s.replace('_', ' ')} density {d:g} veh/km/lane, flow "
+                          f"{info['flow'][s]:.0f} veh/h/lane" for s, d in info["density"].items())
+              + ". *Forced brake*: episodes in which a background car braked harder than "
+              "4 m/s² for the ego; *safe success*: success without one (not in the paper).", ""]
+    for scenario in SCENARIOS:
+        runs = [r for r in plan if r.scenario == scenario]
+        if not runs:
+            continue
+        results = {r.method: per_seed_metrics(out / r.folder, r) for r in runs}
+        lines += [scenario_table(scenario, results), ""]
+        lines += comparisons(scenario, results) + beats_baselines(scenario, results) + [""]
+    for name, caption in info["figures"]:
+        lines += [f"![{caption}]({name})", "", f"*{caption}.*", ""]
+    lines += ["## Wall-clock", "", "| run | seeds | wall [s] |", "|---|---:|---:|"]
+    for r in plan:
+        lines.append(f"| {r.scenario} / {r.label} | {r.seeds if r.trains else '-'} | "
+                     f"{wall_of(out / r.folder, r):.0f} |")
+    lines += ["", f"Total for this call: {info['wall']:.0f} s.", ""]
+    path = out / "report.md"
+    atomic_write_text(path, "\n".join(lines))
+    return path
+
+
+def reproduce(preset: str, out, *, seeds: int | None = None, episodes: int = NUM_TEST_CASES,
+              scenarios=SCENARIOS, methods=None,
+              progress: Callable[[PlannedRun, bool], object] | None = None) -> Path:
+    """Run (or reuse) every run of the plan into `out`, then write the report; returns the
+    report's path. `progress(run, trained)` is told after each run (trained: False when the
+    run was reused)."""
+    plan = make_plan(preset, seeds, scenarios, **({} if methods is None else
+                                                  {"methods": methods}))
+    out = Path(out)
+    wanted = manifest(preset, plan[0].seeds, episodes)
+    check_folder(out, wanted)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / MANIFEST, wanted)
+    t0 = time.perf_counter()
+    for run in plan:
+        folder = out / run.folder
+        done = run_done(folder, run)
+        if not done:
+            execute(run, folder, episodes)
+        if progress is not None:
+            progress(run, not done)
+    info = {
+        "preset": preset, "seeds": plan[0].seeds, "episodes": episodes, "commit": _commit(),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "density": {s: float(default_params(s).scene.density) for s in scenarios},
+        "flow": {s: measured_flow(s, episodes=min(200, episodes)) for s in scenarios},
+        "figures": write_figures(out, plan, out),
+        "wall": time.perf_counter() - t0,
+    }
+    return write_report(out, plan, info)

@@ -1,0 +1,41 @@
+"""`hybridhrl reproduce`: mistakes refused in one line, nothing written or compiled."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hybridhrl.report.reproduce import MANIFEST, manifest
+
+from .conftest import expand
+
+
+@pytest.fixture
+def folders(tmp_path_factory):
+    root = tmp_path_factory.mktemp("reproduce_inputs")
+    other = root / "other"
+    other.mkdir()
+    (other / MANIFEST).write_text(json.dumps(manifest("paper", 10, 500)))
+    foreign = root / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    blocker = root / "blocker"
+    blocker.write_text("a file")
+    return {"other": other, "foreign": foreign, "blocker": blocker}
+
+
+MISTAKES = [
+    (["--preset", "huge"], "invalid choice: 'huge'"),
+    (["--seeds", "0"], "--seeds"),
+    (["--seeds", "many"], "not an integer"),
+    (["--episodes", "0"], "--episodes"),
+    (["--out", "{blocker}"], "is a file"),
+    (["--out", "{other}"], "preset = 'paper', not 'quick'"),
+    (["--out", "{foreign}"], "not empty"),
+]
+
+
+@pytest.mark.parametrize("argv, words", MISTAKES, ids=[" ".join(a) for a, _ in MISTAKES])
+def test_mistakes_are_refused_in_one_line(argv, words, refused, folders):
+    refused(["reproduce", *expand(argv, **folders)], words)

@@ -1,0 +1,79 @@
+"""A reproduction runs its plan once: reused when finished, resumed when interrupted, and a
+folder of another preset or world is refused."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hybridhrl.commands import reproduce as command
+from hybridhrl.report import plan as plan_mod
+from hybridhrl.report import reproduce as rep
+
+TINY = {"seeds": 1, "episodes": 4, "scenarios": ("go_straight",),
+        "methods": ("rule", "hybrid3")}
+
+
+def test_plan_covers_every_method_on_both_scenarios_and_checks_its_inputs():
+    plan = plan_mod.make_plan("paper")
+    assert len(plan) == 10 and {r.seeds for r in plan} == {10}
+    assert [r.method for r in plan[:5]] == list(plan_mod.METHODS)
+    assert not plan[0].trains and plan[1].trains
+    assert str(plan[1].folder) == "runs/left_turn/hybrid2"
+    assert command.PRESETS == plan_mod.PRESETS
+    with pytest.raises(ValueError, match="preset"):
+        plan_mod.make_plan("huge")
+    with pytest.raises(ValueError, match="seeds"):
+        plan_mod.make_plan("smoke", 0)
+
+
+@pytest.fixture(scope="module")
+def done(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro")
+    told = []
+    report = rep.reproduce("smoke", out, progress=lambda r, t: told.append((r.method, t)),
+                           **TINY)
+    return out, report, told
+
+
+def test_a_tiny_reproduction_writes_its_tables_figures_and_manifest(done):
+    out, report, told = done
+    assert told == [("rule", True), ("hybrid3", True)]
+    text = report.read_text()
+    assert "**Table II: go straight**" in text and "| HybridHRL 3-layer | 1 |" in text
+    assert "| paper: HybridHRL 3-layer | - |" in text
+    assert "fewer than 5 seeds" in text and "veh/h/lane" in text
+    assert (out / "fig_comparison.png").stat().st_size > 1000
+    manifest = json.loads((out / rep.MANIFEST).read_text())
+    assert manifest["preset"] == "smoke" and manifest["episodes"] == 4
+    assert (out / "runs/go_straight/rule/eval.json").is_file()
+    assert json.loads((out / "runs/go_straight/hybrid3/summary.json").read_text())["finished"]
+
+
+def test_a_second_call_trains_nothing_and_an_interrupted_plan_resumes(done, monkeypatch):
+    out, _, _ = done
+    ran = []
+    monkeypatch.setattr(rep, "execute", lambda run, folder, episodes: ran.append(run.method))
+    rep.reproduce("smoke", out, **TINY)
+    assert ran == []
+    (out / "runs/go_straight/rule/eval.json").rename(out / "rule.bak")  # as if killed there
+    try:
+        with pytest.raises(FileNotFoundError):  # the stub wrote nothing to report from
+            rep.reproduce("smoke", out, **TINY)
+        assert ran == ["rule"]
+    finally:
+        (out / "rule.bak").rename(out / "runs/go_straight/rule/eval.json")
+
+
+def test_a_folder_of_another_preset_or_world_is_refused(done, tmp_path):
+    out, _, _ = done
+    with pytest.raises(ValueError, match="preset = 'smoke', not 'quick'"):
+        rep.check_folder(out, rep.manifest("quick", 1, 4))
+    other = rep.manifest("smoke", 1, 4)
+    other["world"]["go_straight"]["x"] = 1.0
+    with pytest.raises(ValueError, match="another world"):
+        rep.check_folder(out, other)
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not empty"):
+        rep.check_folder(tmp_path, rep.manifest("smoke", 1, 4))
