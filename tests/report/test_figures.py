@@ -41,3 +41,16 @@ def test_each_figure_writes_a_png_of_the_expected_size(tmp_path, validate):
         img = iio.imread(p)
         assert img.shape[:2] == (400, 640)
         assert img.std() > 0  # something drawn
+
+
+def test_episode_figures_write_pngs(tmp_path):
+    from hybridhrl.evaluate.rollout import Trajectory
+
+    t = np.arange(50, dtype=np.float32)
+    one = {"x": np.full(50, 1.75), "y": t - 40.0, "heading": np.full(50, 1.57),
+           "speed": 0.2 * t, "option": (t > 20).astype(np.int32), "waypoint": np.zeros(50),
+           "alive": t < 45}
+    trace = Trajectory(**{k: np.stack([v, v]) for k, v in one.items()})
+    for f in (figures.velocity_figure, figures.trajectory_figure):
+        img = iio.imread(f(tmp_path / f"{f.__name__}.png", trace, "episodes"))
+        assert img.shape[:2] == (400, 640) and img.std() > 0

@@ -106,3 +106,68 @@ def comparison_figure(path, runs: dict, title: str) -> Path:
     """Held-out success [%] of several methods (`fig_comparison`); `runs`: label -> rows."""
     return curves_figure(path, [(rows, "test_success", label) for label, rows in runs.items()],
                          title=title, ylabel="success on held-out cases [%]", scale=100.0)
+
+
+# ------------------------------------------------------------------ episodes of a policy
+FIGURES.update({
+    "fig_lt_rule_v": "left turn, rule: speed along the first test cases, proactive steps marked",
+    "fig_lt_hrl_v": "left turn, HybridHRL 2-layer: the same test cases",
+    "fig_lc_example": "go straight, HybridHRL: trajectories of the first test cases, coloured "
+                      "by option",
+})
+
+
+def _episodes(trace, n: int):
+    """[(alive mask (T,), trace fields as numpy)] of the first `n` episodes of a Trajectory."""
+    fields = {f: np.asarray(getattr(trace, f)) for f in ("x", "y", "speed", "option", "alive")}
+    return [{f: v[i] for f, v in fields.items()} for i in range(min(n, fields["x"].shape[0]))]
+
+
+def velocity_figure(path, trace, title: str, dt: float = 0.1, episodes: int = 5) -> Path:
+    """Speed [m/s] over time of the first `episodes` of `trace` (a `Trajectory`), the steps
+    under the proactive option (GO) drawn thick (`fig_lt_rule_v`, `fig_lt_hrl_v`)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    for i, ep in enumerate(_episodes(trace, episodes)):
+        t = np.arange(ep["x"].shape[0]) * dt
+        alive = ep["alive"]
+        line, = ax.plot(t[alive], ep["speed"][alive], lw=1.0, label=f"case {i}")
+        go = np.where(alive & (ep["option"] == 1), ep["speed"], np.nan)
+        ax.plot(t, go, lw=3.0, color=line.get_color(), alpha=0.6)
+    ax.set_title(title)
+    ax.set_xlabel("time [s] (thick: proactive option)")
+    ax.set_ylabel("ego speed [m/s]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(Path(path))
+    plt.close(fig)
+    return Path(path)
+
+
+def trajectory_figure(path, trace, title: str, episodes: int = 5,
+                      lane_width: float = 3.5) -> Path:
+    """x-y paths of the first `episodes` of `trace`, each step coloured by its option
+    (conservative / proactive), over the two northbound lanes' edges (`fig_lc_example`)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    for k in range(3):
+        ax.axvline(k * lane_width, color="0.5", lw=0.8, ls="--" if k == 1 else "-", zorder=0)
+    colours = {0: "tab:blue", 1: "tab:red"}
+    for ep in _episodes(trace, episodes):
+        alive = ep["alive"]
+        ax.plot(ep["x"][alive], ep["y"][alive], color="0.8", lw=0.8, zorder=1)
+        for option, colour in colours.items():
+            m = alive & (ep["option"] == option)
+            ax.scatter(ep["x"][m], ep["y"][m], s=3, color=colour, zorder=2)
+    for option, name in ((0, "conservative (follow)"), (1, "proactive (lane change)")):
+        ax.scatter([], [], s=10, color=colours[option], label=name)
+    ax.set_title(title)
+    ax.set_xlabel("x [m] (east)")
+    ax.set_ylabel("y [m] (north)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(Path(path))
+    plt.close(fig)
+    return Path(path)

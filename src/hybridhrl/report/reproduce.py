@@ -27,7 +27,8 @@ from hybridhrl._io import atomic_write_json, atomic_write_text
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.calibration import measured_flow
 from hybridhrl.evaluate.harness import evaluate_policy
-from hybridhrl.evaluate.policies import load_policy
+from hybridhrl.evaluate.policies import env_for, load_policy
+from hybridhrl.evaluate.rollout import case_keys, rollout
 from hybridhrl.evaluate.seeds import NUM_TEST_CASES, train_seed
 from hybridhrl.evaluate.tables import COLUMNS
 from hybridhrl.report import figures
@@ -127,9 +128,38 @@ def _commit() -> str:
         return "unknown"
 
 
+EPISODE_FIGURE_CASES = 5  # test cases drawn in the velocity and trajectory figures
+
+
+def episode_trace(scenario: str, policy_name: str, cases: int = EPISODE_FIGURE_CASES):
+    """The ego Trajectory of `policy_name` (rule or a run folder; its seed 0) on the first
+    test cases: the same scenes for every policy."""
+    policy = load_policy(policy_name, scenario)
+    env = env_for(scenario, policy)
+    _, trace = rollout(env, policy, default_params(scenario), case_keys(episodes=cases),
+                       trajectory=True)
+    return trace
+
+
 def write_figures(out: Path, plan, runs_dir: Path) -> list[tuple[str, str]]:
     """The figures whose runs are in the plan; [(file name, caption)]."""
     made = []
+    methods = {(r.scenario, r.method) for r in plan}
+    if ("left_turn", "rule") in methods:
+        figures.velocity_figure(out / "fig_lt_rule_v.png", episode_trace("left_turn", "rule"),
+                                "Left turn, rule: speed and decisions")
+        made.append(("fig_lt_rule_v.png", figures.FIGURES["fig_lt_rule_v"]))
+    if ("left_turn", "hybrid2") in methods:
+        trace = episode_trace("left_turn", str(runs_dir / "runs/left_turn/hybrid2"))
+        figures.velocity_figure(out / "fig_lt_hrl_v.png", trace,
+                                "Left turn, HybridHRL 2-layer: speed and decisions")
+        made.append(("fig_lt_hrl_v.png", figures.FIGURES["fig_lt_hrl_v"]))
+    lc = next((m for m in ("hybrid3", "hybrid2") if ("go_straight", m) in methods), None)
+    if lc is not None:
+        trace = episode_trace("go_straight", str(runs_dir / f"runs/go_straight/{lc}"))
+        figures.trajectory_figure(out / "fig_lc_example.png", trace,
+                                  "Go straight, HybridHRL: trajectories and options")
+        made.append(("fig_lc_example.png", figures.FIGURES["fig_lc_example"]))
     by = {(r.scenario, r.method): r for r in plan if r.trains}
     lt = by.get(("left_turn", "hybrid2"))
     if lt is not None:
