@@ -36,3 +36,21 @@ def test_probability_better_counts_pairs_and_half_ties():
     assert probability_better([1.0], [1.0]) == 0.5
     with pytest.raises(ValueError):
         probability_better([], [1.0])
+
+
+def test_time_to_ninety_percent_of_the_final_success():
+    from hybridhrl.report.efficiency import efficiency_cells, time_to_fraction
+
+    def row(seed, steps, success, episodes, wall):
+        return {"seed": str(seed), "env_steps": str(steps), "test_success": success,
+                "total_episodes": str(episodes), "wall_s": str(wall), "success": "0.9"}
+
+    rows = [row(0, 100, "0.2", 10, 1.0), row(0, 200, "0.85", 20, 2.0), row(0, 300, "0.9", 30, 3),
+            row(1, 100, "0.0", 12, 1.0), row(1, 200, "", 22, 2.0), row(1, 300, "0.0", 33, 3)]
+    got = time_to_fraction(rows)
+    assert got[0] == {"env_steps": 200, "episodes": 20.0, "wall_s": 2.0, "final": 0.9}
+    assert got[1] is None  # never learned
+    cells = efficiency_cells(rows)
+    assert cells["episodes"] == "20" and cells["reached"] == "1 of 2"
+    no_validation = [{**r, "test_success": ""} for r in rows]
+    assert efficiency_cells(no_validation)["reached"] == "no validation"

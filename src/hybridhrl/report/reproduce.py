@@ -32,6 +32,7 @@ from hybridhrl.evaluate.rollout import case_keys, rollout
 from hybridhrl.evaluate.seeds import NUM_TEST_CASES, train_seed
 from hybridhrl.evaluate.tables import COLUMNS
 from hybridhrl.report import figures
+from hybridhrl.report.efficiency import FRACTION, efficiency_cells
 from hybridhrl.report.plan import MIN_REPORTED_SEEDS, SCENARIOS, PlannedRun, make_plan
 from hybridhrl.report.tables import beats_baselines, comparisons, scenario_table
 from hybridhrl.train.config import load_preset
@@ -179,6 +180,37 @@ def write_figures(out: Path, plan, runs_dir: Path) -> list[tuple[str, str]]:
     return made
 
 
+def efficiency_section(out: Path, plan) -> list[str]:
+    """Markdown: episodes and wall-clock to first reach 90 % of the final held-out success,
+    per learned run, and the paper's claim (HybridHRL faster than DDQN and the ablation)."""
+    lines = ["## Sample efficiency", "",
+             f"Episodes and wall-clock (all seeds of a run train side by side) until each seed "
+             f"first reaches {100 * FRACTION:.0f} % of its final held-out success; mean "
+             "[95 % bootstrap interval] over the seeds that reach it.", "",
+             "| scenario | method | episodes | wall [s] | seeds reaching it |",
+             "|---|---|---:|---:|---:|"]
+    means = {}
+    for r in plan:
+        if not r.trains:
+            continue
+        c = efficiency_cells(curve_rows(out / r.folder))
+        means[(r.scenario, r.method)] = c["mean_episodes"]
+        lines.append(f"| {r.scenario} | {r.label} | {c['episodes']} | {c['wall']} | "
+                     f"{c['reached']} |")
+    lines.append("")
+    for (scenario, method), m in means.items():
+        if method not in ("hybrid2", "hybrid3") or m is None:
+            continue
+        for other in ("ddqn", "hybrid2-noheur"):
+            o = means.get((scenario, other))
+            if o is None:
+                continue
+            verdict = "fewer" if m < o else "not fewer"
+            lines.append(f"- {scenario}: {method} needs {verdict} episodes than {other} "
+                         f"({m:.0f} vs {o:.0f}; paper: fewer).")
+    return lines
+
+
 def write_report(out: Path, plan, info: dict) -> Path:
     """DIR/report.md from the finished runs of `plan`."""
     lines = [f"# HybridHRL reproduction (`{info['preset']}` preset)", "",
@@ -201,6 +233,7 @@ def write_report(out: Path, plan, info: dict) -> Path:
         results = {r.method: per_seed_metrics(out / r.folder, r) for r in runs}
         lines += [scenario_table(scenario, results), ""]
         lines += comparisons(scenario, results) + beats_baselines(scenario, results) + [""]
+    lines += efficiency_section(out, plan) + [""]
     for name, caption in info["figures"]:
         lines += [f"![{caption}]({name})", "", f"*{caption}.*", ""]
     lines += ["## Wall-clock", "", "| run | seeds | wall [s] |", "|---|---:|---:|"]
