@@ -54,3 +54,9 @@ def test_episode_figures_write_pngs(tmp_path):
     for f in (figures.velocity_figure, figures.trajectory_figure):
         img = iio.imread(f(tmp_path / f"{f.__name__}.png", trace, "episodes"))
         assert img.shape[:2] == (400, 640) and img.std() > 0
+
+
+def test_flow_figure_writes_a_png(tmp_path):
+    series = {"rule": [(400.0, 0.9, 0.6), (200.0, 0.95, 0.5)], "hrl": [(300.0, 0.97, 0.1)]}
+    img = iio.imread(figures.flow_figure(tmp_path / "flow.png", series, "flow"))
+    assert img.shape[:2] == (400, 640) and img.std() > 0

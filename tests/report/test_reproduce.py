@@ -44,7 +44,10 @@ def test_a_tiny_reproduction_writes_its_tables_figures_and_manifest(done):
     assert "**Table II: go straight**" in text and "| HybridHRL 3-layer | 1 |" in text
     assert "| paper: HybridHRL 3-layer | - |" in text
     assert "fewer than 5 seeds" in text and "veh/h/lane" in text
-    assert (out / "fig_comparison.png").stat().st_size > 1000
+    for fig in ("fig_comparison", "fig_lc_example", "fig_flow_gs"):
+        assert (out / f"{fig}.png").stat().st_size > 1000, fig
+        assert f"]({fig}.png)" in text
+    assert "## Sample efficiency" in text
     manifest = json.loads((out / rep.MANIFEST).read_text())
     assert manifest["preset"] == "smoke" and manifest["episodes"] == 4
     assert (out / "runs/go_straight/rule/eval.json").is_file()

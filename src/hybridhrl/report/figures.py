@@ -171,3 +171,31 @@ def trajectory_figure(path, trace, title: str, episodes: int = 5,
     fig.savefig(Path(path))
     plt.close(fig)
     return Path(path)
+
+
+# ------------------------------------------------------------------ against traffic flow
+FIGURES["fig_flow"] = ("success (solid) and forced-brake rate (dashed) of the rule and "
+                       "HybridHRL against traffic flow, the trained policies unchanged")
+
+
+def flow_figure(path, series: dict, title: str) -> Path:
+    """`series`: label -> list of (flow [veh/h/lane], success, forced_brake), rates in [0, 1];
+    success drawn solid, forced brake dashed in the same colour (`fig_flow`)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    for label, pts in series.items():
+        pts = sorted(pts)
+        flow = [p[0] for p in pts]
+        line, = ax.plot(flow, [100 * p[1] for p in pts], marker="o", label=f"{label}: success")
+        ax.plot(flow, [100 * p[2] for p in pts], marker="x", ls="--", color=line.get_color(),
+                label=f"{label}: forced brake")
+    ax.set_title(title)
+    ax.set_xlabel("traffic flow [veh/h/lane]")
+    ax.set_ylabel("rate on test cases [%]")
+    ax.set_ylim(-2, 102)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(Path(path))
+    plt.close(fig)
+    return Path(path)

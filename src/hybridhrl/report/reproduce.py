@@ -30,10 +30,11 @@ from hybridhrl.evaluate.harness import evaluate_policy
 from hybridhrl.evaluate.policies import env_for, load_policy
 from hybridhrl.evaluate.rollout import case_keys, rollout
 from hybridhrl.evaluate.seeds import NUM_TEST_CASES, train_seed
+from hybridhrl.evaluate.sweep import density_params
 from hybridhrl.evaluate.tables import COLUMNS
 from hybridhrl.report import figures
 from hybridhrl.report.efficiency import FRACTION, efficiency_cells
-from hybridhrl.report.plan import MIN_REPORTED_SEEDS, SCENARIOS, PlannedRun, make_plan
+from hybridhrl.report.plan import LABELS, MIN_REPORTED_SEEDS, SCENARIOS, PlannedRun, make_plan
 from hybridhrl.report.tables import beats_baselines, comparisons, scenario_table
 from hybridhrl.train.config import load_preset
 from hybridhrl.train.driver import run_training
@@ -142,7 +143,25 @@ def episode_trace(scenario: str, policy_name: str, cases: int = EPISODE_FIGURE_C
     return trace
 
 
-def write_figures(out: Path, plan, runs_dir: Path) -> list[tuple[str, str]]:
+FLOW_FACTORS = (0.5, 1.0, 1.5)  # densities of the flow figure, times the calibrated one
+FLOW_CASES = 100  # test cases per point of the flow figure (at most --episodes)
+
+
+def flow_points(scenario: str, policy_name: str, episodes: int) -> list[tuple]:
+    """(flow, success, forced_brake) of `policy_name` at each of FLOW_FACTORS times the
+    default density, on the first test cases; the policy is not retrained."""
+    policy = load_policy(policy_name, scenario)
+    base = float(default_params(scenario).scene.density)
+    pts = []
+    for f in FLOW_FACTORS:
+        params = density_params(scenario, f * base)
+        m = evaluate_policy(scenario, policy, params=params, episodes=episodes)["metrics"]
+        flow = measured_flow(scenario, params, episodes=min(episodes, 50))
+        pts.append((flow, m["success"], m["forced_brake"]))
+    return pts
+
+
+def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[str, str]]:
     """The figures whose runs are in the plan; [(file name, caption)]."""
     made = []
     methods = {(r.scenario, r.method) for r in plan}
@@ -161,6 +180,19 @@ def write_figures(out: Path, plan, runs_dir: Path) -> list[tuple[str, str]]:
         figures.trajectory_figure(out / "fig_lc_example.png", trace,
                                   "Go straight, HybridHRL: trajectories and options")
         made.append(("fig_lc_example.png", figures.FIGURES["fig_lc_example"]))
+    cases = min(episodes, FLOW_CASES)
+    for scenario in SCENARIOS:
+        best = next((m for m in ("hybrid3", "hybrid2") if (scenario, m) in methods
+                     and not (scenario == "left_turn" and m == "hybrid3")), None)
+        if (scenario, "rule") not in methods or best is None:
+            continue
+        series = {"rule": flow_points(scenario, "rule", cases),
+                  LABELS[best]: flow_points(scenario, str(runs_dir / f"runs/{scenario}/{best}"),
+                                            cases)}
+        name = f"fig_flow_{'lt' if scenario == 'left_turn' else 'gs'}.png"
+        figures.flow_figure(out / name, series,
+                            f"{scenario.replace('_', ' ').capitalize()}: against traffic flow")
+        made.append((name, f"{scenario.replace('_', ' ')}: " + figures.FIGURES["fig_flow"]))
     by = {(r.scenario, r.method): r for r in plan if r.trains}
     lt = by.get(("left_turn", "hybrid2"))
     if lt is not None:
@@ -272,7 +304,7 @@ def reproduce(preset: str, out, *, seeds: int | None = None, episodes: int = NUM
         "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "density": {s: float(default_params(s).scene.density) for s in scenarios},
         "flow": {s: measured_flow(s, episodes=min(200, episodes)) for s in scenarios},
-        "figures": write_figures(out, plan, out),
+        "figures": write_figures(out, plan, out, episodes),
         "wall": time.perf_counter() - t0,
     }
     return write_report(out, plan, info)
