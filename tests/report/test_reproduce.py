@@ -44,9 +44,10 @@ def test_a_tiny_reproduction_writes_its_tables_figures_and_manifest(done):
     assert "**Table II: go straight**" in text and "| HybridHRL 3-layer | 1 |" in text
     assert "| paper: HybridHRL 3-layer | - |" in text
     assert "fewer than 5 seeds" in text and "veh/h/lane" in text
-    for fig in ("fig_comparison", "fig_lc_example", "fig_flow_gs"):
-        assert (out / f"{fig}.png").stat().st_size > 1000, fig
-        assert f"]({fig}.png)" in text
+    for fig in ("fig_comparison.png", "fig_lc_example.png", "fig_flow_gs.png",
+                "episode_gs_rule.gif", "episode_gs_hybrid3.gif"):
+        assert (out / fig).stat().st_size > 1000, fig
+        assert f"]({fig})" in text
     assert "## Sample efficiency" in text
     manifest = json.loads((out / rep.MANIFEST).read_text())
     assert manifest["preset"] == "smoke" and manifest["episodes"] == 4

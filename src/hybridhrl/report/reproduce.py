@@ -143,6 +143,31 @@ def episode_trace(scenario: str, policy_name: str, cases: int = EPISODE_FIGURE_C
     return trace
 
 
+GIF_SIZE = 320  # [px] the report's episode animations (the whole box and ~25 m of each arm)
+
+
+def episode_gif(scenario: str, policy_name: str, path: Path, case: int = 0) -> str:
+    """Render test case `case` of `policy_name` to a GIF at `path`; returns the outcome."""
+    from hybridhrl.env.render import (
+        DEFAULT_VIEW,
+        View,
+        option_caption,
+        render_episode,
+        rollout_frames,
+    )
+
+    policy = load_policy(policy_name, scenario)
+    env = env_for(scenario, policy)
+    params = default_params(scenario)
+    scale = DEFAULT_VIEW.pixels_per_metre * GIF_SIZE / 640
+    view = View(pixels_per_metre=scale, width=GIF_SIZE, height=GIF_SIZE)
+    frames, outcome = rollout_frames(env, params, case_keys(episodes=case + 1)[case], policy,
+                                     int(params.max_steps), view=view,
+                                     caption_fn=option_caption(scenario), return_outcome=True)
+    render_episode(frames, path, fps=10)
+    return outcome
+
+
 FLOW_FACTORS = (0.5, 1.0, 1.5)  # densities of the flow figure, times the calibrated one
 FLOW_CASES = 100  # test cases per point of the flow figure (at most --episodes)
 
@@ -180,6 +205,18 @@ def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[
         figures.trajectory_figure(out / "fig_lc_example.png", trace,
                                   "Go straight, HybridHRL: trajectories and options")
         made.append(("fig_lc_example.png", figures.FIGURES["fig_lc_example"]))
+    for scenario in SCENARIOS:
+        best = next((m for m in ("hybrid3", "hybrid2") if (scenario, m) in methods
+                     and not (scenario == "left_turn" and m == "hybrid3")), None)
+        short = "lt" if scenario == "left_turn" else "gs"
+        for method in ("rule", best):
+            if method is None or (scenario, method) not in methods:
+                continue
+            name = f"episode_{short}_{method}.gif"
+            source = "rule" if method == "rule" else str(runs_dir / f"runs/{scenario}/{method}")
+            outcome = episode_gif(scenario, source, out / name)
+            made.append((name, f"{scenario.replace('_', ' ')}, {LABELS[method]}, test case 0: "
+                               f"{outcome}"))
     cases = min(episodes, FLOW_CASES)
     for scenario in SCENARIOS:
         best = next((m for m in ("hybrid3", "hybrid2") if (scenario, m) in methods
