@@ -17,8 +17,11 @@ TINY = {"seeds": 1, "episodes": 4, "scenarios": ("go_straight",),
 
 def test_plan_covers_every_method_on_both_scenarios_and_checks_its_inputs():
     plan = plan_mod.make_plan("paper")
-    assert len(plan) == 10 and {r.seeds for r in plan} == {10}
-    assert [r.method for r in plan[:5]] == list(plan_mod.METHODS)
+    assert len(plan) == 12 and {r.seeds for r in plan} == {10}
+    assert [r.method for r in plan[:6]] == list(plan_mod.METHODS)
+    text = plan[5]
+    assert text.agent == "hybrid2" and text.overrides["exploration"]["reading"] == "paper_text"
+    assert plan[2].agent == "hybrid3" and plan[2].overrides == {}
     assert not plan[0].trains and plan[1].trains
     assert str(plan[1].folder) == "runs/left_turn/hybrid2"
     assert command.PRESETS == plan_mod.PRESETS

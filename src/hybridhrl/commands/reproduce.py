@@ -2,10 +2,11 @@
 
     hybridhrl reproduce [--preset smoke|quick|paper] [--seeds N] [--out DIR] [--episodes N]
 
-Trains what is missing of the plan (rule, 2-layer, 3-layer, flat DDQN and the 2-layer agent
-without heuristic exploration, on both scenarios), evaluates every run on the test cases and
-writes DIR/report.md with Tables I and II (95 % bootstrap intervals over seeds, the paper's rows
-beside ours) and the training-curve figures. Rerun the same command to continue an interrupted
+Trains what is missing of the plan (rule, 2-layer, 3-layer, flat DDQN, the 2-layer agent
+without heuristic exploration and with Algorithm 2's other reading, on both scenarios),
+evaluates every run on the test cases and writes DIR/report.md with Tables I and II (95 %
+bootstrap intervals over seeds, the paper's rows beside ours), sample efficiency, the figures
+and episode GIFs. Rerun the same command to continue an interrupted
 reproduction; finished runs are reused.
 """
 

@@ -2,8 +2,10 @@
 
 Every method of the paper's comparison runs on both scenarios: the rule baseline (evaluated,
 not trained), the two- and three-layer HybridHRL agents, flat Double DQN and the two-layer
-agent without heuristic exploration (the ablation). Each learned method trains its N seeds
-side by side in one process (`hybridhrl train --seeds N`).
+agent without heuristic exploration (the ablation), and the two-layer agent with Algorithm 2
+read as the paper's prose has it (`paper_text`: epsilon is the probability of following the
+rule) beside the default reading (`paper_box`: the rule plus Gaussian noise). Each learned
+method trains its N seeds side by side in one process (`hybridhrl train --seeds N`).
 """
 
 from __future__ import annotations
@@ -12,14 +14,17 @@ import dataclasses
 from pathlib import Path
 
 SCENARIOS = ("left_turn", "go_straight")
-METHODS = ("rule", "hybrid2", "hybrid3", "ddqn", "hybrid2-noheur")
+METHODS = ("rule", "hybrid2", "hybrid3", "ddqn", "hybrid2-noheur", "hybrid2-text")
+# Methods that are a training agent with config overrides (the rest are agents themselves).
+VARIANTS = {"hybrid2-text": ("hybrid2", {"exploration": {"reading": "paper_text"}})}
 PRESETS = ("smoke", "quick", "paper")
 DEFAULT_SEEDS = {"smoke": 2, "quick": 5, "paper": 10}
 MIN_REPORTED_SEEDS = 5  # below this, the report says its intervals are indicative only
 
 # How the report names a method (and the paper's row it stands beside, per scenario).
 LABELS = {"rule": "rule", "hybrid2": "HybridHRL 2-layer", "hybrid3": "HybridHRL 3-layer",
-          "ddqn": "flat Double DQN", "hybrid2-noheur": "2-layer, no heuristic exploration"}
+          "ddqn": "flat Double DQN", "hybrid2-noheur": "2-layer, no heuristic exploration",
+          "hybrid2-text": "2-layer, Algorithm 2 as the prose reads it (paper_text)"}
 PAPER_ROW = {
     "left_turn": {"rule": "Rule", "hybrid2": "HybridHRL"},
     "go_straight": {"rule": "Rule", "hybrid2": "HybridHRL 2-layer",
@@ -39,6 +44,16 @@ class PlannedRun:
     @property
     def trains(self) -> bool:
         return self.method != "rule"
+
+    @property
+    def agent(self) -> str:
+        """The `hybridhrl train --agent` of a learned method."""
+        return VARIANTS.get(self.method, (self.method, {}))[0]
+
+    @property
+    def overrides(self) -> dict:
+        """TrainConfig fields this method changes from the preset."""
+        return VARIANTS.get(self.method, (self.method, {}))[1]
 
     @property
     def folder(self) -> Path:

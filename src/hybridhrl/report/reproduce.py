@@ -99,8 +99,8 @@ def execute(run: PlannedRun, folder: Path, episodes: int) -> None:
         doc.pop("records", None)
         atomic_write_json(folder / "eval.json", doc)
         return
-    config = load_preset(run.preset, scenario=run.scenario, agent=run.method,
-                         num_seeds=run.seeds)
+    config = load_preset(run.preset, scenario=run.scenario, agent=run.agent,
+                         num_seeds=run.seeds, **run.overrides)
     run_training(config, folder, seed=train_seed(0),
                  resume=(folder / "state.ckpt").is_file(), progress=False,
                  test_cases=episodes, log=lambda *_: None)
