@@ -10,7 +10,7 @@ count the rule's exploration episodes.
 
 from __future__ import annotations
 
-from hybridhrl.report.stats import bootstrap_interval
+from hybridhrl.report.tables import cell
 
 FRACTION = 0.9
 
@@ -48,12 +48,6 @@ def efficiency_cells(rows: list[dict], fraction: float = FRACTION) -> dict:
     if not ok:
         return {"episodes": "-", "wall": "-", "reached": f"0 of {len(got)}",
                 "mean_episodes": None}
-
-    def fmt(values, f):
-        m, lo, hi = bootstrap_interval(values)
-        return f.format(m) if len(values) == 1 else (f.format(m) + " [" + f.format(lo) + ", "
-                                                    + f.format(hi) + "]")
-
     eps = [g["episodes"] for g in ok]
-    return {"episodes": fmt(eps, "{:.0f}"), "wall": fmt([g["wall_s"] for g in ok], "{:.0f}"),
+    return {"episodes": cell(eps, "step"), "wall": cell([g["wall_s"] for g in ok], "step"),
             "reached": f"{len(ok)} of {len(got)}", "mean_episodes": sum(eps) / len(eps)}

@@ -30,6 +30,30 @@ def _pyplot():
     return plt
 
 
+def _figure():
+    """A new (plt, fig, ax) of the report's size: 640 x 400 px."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    return plt, fig, ax
+
+
+def _save(plt, fig, ax, path, *, title: str, xlabel: str, ylabel: str,
+          legend_size: int | None = 8) -> Path:
+    """Title, axis labels, grid and (unless `legend_size` is None) a legend, then write the
+    PNG to `path` and close the figure."""
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    if legend_size is not None:
+        ax.legend(loc="best", fontsize=legend_size)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def seed_curves(rows: list[dict], column: str):
     """(env_steps (T,), values (S, T)) of `column` over the rows where every seed has it;
     None when no row has it."""
@@ -68,22 +92,12 @@ def _band(ax, rows, column, label, scale=1.0):
 
 def curves_figure(path, series, *, title: str, ylabel: str, scale: float = 1.0) -> Path:
     """A line-with-band figure of `series`: list of (rows, column, label). Writes `path`."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    plt, fig, ax = _figure()
     drawn = [_band(ax, rows, col, label, scale) for rows, col, label in series]
     if not any(drawn):
         ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
-    ax.set_title(title)
-    ax.set_xlabel("env steps per seed")
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3)
-    if any(drawn):
-        ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, ax, path, title=title, xlabel="env steps per seed", ylabel=ylabel,
+                 legend_size=8 if any(drawn) else None)
 
 
 def rates_figure(path, rows, title: str) -> Path:
@@ -126,31 +140,22 @@ def _episodes(trace, n: int):
 def velocity_figure(path, trace, title: str, dt: float = 0.1, episodes: int = 5) -> Path:
     """Speed [m/s] over time of the first `episodes` of `trace` (a `Trajectory`), the steps
     under the proactive option (GO) drawn thick (`fig_lt_rule_v`, `fig_lt_hrl_v`)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    plt, fig, ax = _figure()
     for i, ep in enumerate(_episodes(trace, episodes)):
         t = np.arange(ep["x"].shape[0]) * dt
         alive = ep["alive"]
         line, = ax.plot(t[alive], ep["speed"][alive], lw=1.0, label=f"case {i}")
         go = np.where(alive & (ep["option"] == 1), ep["speed"], np.nan)
         ax.plot(t, go, lw=3.0, color=line.get_color(), alpha=0.6)
-    ax.set_title(title)
-    ax.set_xlabel("time [s] (thick: proactive option)")
-    ax.set_ylabel("ego speed [m/s]")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(Path(path))
-    plt.close(fig)
-    return Path(path)
+    return _save(plt, fig, ax, path, title=title, xlabel="time [s] (thick: proactive option)",
+                 ylabel="ego speed [m/s]")
 
 
 def trajectory_figure(path, trace, title: str, episodes: int = 5,
                       lane_width: float = 3.5) -> Path:
     """x-y paths of the first `episodes` of `trace`, each step coloured by its option
     (conservative / proactive), over the two northbound lanes' edges (`fig_lc_example`)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    plt, fig, ax = _figure()
     for k in range(3):
         ax.axvline(k * lane_width, color="0.5", lw=0.8, ls="--" if k == 1 else "-", zorder=0)
     colours = {0: "tab:blue", 1: "tab:red"}
@@ -162,15 +167,8 @@ def trajectory_figure(path, trace, title: str, episodes: int = 5,
             ax.scatter(ep["x"][m], ep["y"][m], s=3, color=colour, zorder=2)
     for option, name in ((0, "conservative (follow)"), (1, "proactive (lane change)")):
         ax.scatter([], [], s=10, color=colours[option], label=name)
-    ax.set_title(title)
-    ax.set_xlabel("x [m] (east)")
-    ax.set_ylabel("y [m] (north)")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(Path(path))
-    plt.close(fig)
-    return Path(path)
+    return _save(plt, fig, ax, path, title=title, xlabel="x [m] (east)",
+                 ylabel="y [m] (north)")
 
 
 # ------------------------------------------------------------------ against traffic flow
@@ -181,21 +179,13 @@ FIGURES["fig_flow"] = ("success (solid) and forced-brake rate (dashed) of the ru
 def flow_figure(path, series: dict, title: str) -> Path:
     """`series`: label -> list of (flow [veh/h/lane], success, forced_brake), rates in [0, 1];
     success drawn solid, forced brake dashed in the same colour (`fig_flow`)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    plt, fig, ax = _figure()
     for label, pts in series.items():
         pts = sorted(pts)
         flow = [p[0] for p in pts]
         line, = ax.plot(flow, [100 * p[1] for p in pts], marker="o", label=f"{label}: success")
         ax.plot(flow, [100 * p[2] for p in pts], marker="x", ls="--", color=line.get_color(),
                 label=f"{label}: forced brake")
-    ax.set_title(title)
-    ax.set_xlabel("traffic flow [veh/h/lane]")
-    ax.set_ylabel("rate on test cases [%]")
     ax.set_ylim(-2, 102)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=7)
-    fig.tight_layout()
-    fig.savefig(Path(path))
-    plt.close(fig)
-    return Path(path)
+    return _save(plt, fig, ax, path, title=title, xlabel="traffic flow [veh/h/lane]",
+                 ylabel="rate on test cases [%]", legend_size=7)

@@ -80,3 +80,11 @@ def make_plan(preset: str, seeds: int | None = None, scenarios=SCENARIOS,
         if m not in METHODS:
             raise ValueError(f"method = {m!r} must be one of {', '.join(METHODS)}")
     return tuple(PlannedRun(s, m, preset, n) for s in scenarios for m in methods)
+
+
+def headline_method(scenario: str, methods) -> str | None:
+    """The HybridHRL method the report puts forward on `scenario`, among `methods`: the
+    3-layer agent on go straight when it ran, else the 2-layer agent (the paper's Table I and
+    II protagonists); None when neither ran."""
+    order = ("hybrid3", "hybrid2") if scenario == "go_straight" else ("hybrid2",)
+    return next((m for m in order if m in methods), None)

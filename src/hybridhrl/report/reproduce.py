@@ -34,7 +34,14 @@ from hybridhrl.evaluate.sweep import density_params
 from hybridhrl.evaluate.tables import COLUMNS
 from hybridhrl.report import figures
 from hybridhrl.report.efficiency import FRACTION, efficiency_cells
-from hybridhrl.report.plan import LABELS, MIN_REPORTED_SEEDS, SCENARIOS, PlannedRun, make_plan
+from hybridhrl.report.plan import (
+    LABELS,
+    MIN_REPORTED_SEEDS,
+    SCENARIOS,
+    PlannedRun,
+    headline_method,
+    make_plan,
+)
 from hybridhrl.report.tables import beats_baselines, comparisons, scenario_table
 from hybridhrl.train.config import load_preset
 from hybridhrl.train.driver import run_training
@@ -172,66 +179,66 @@ FLOW_FACTORS = (0.5, 1.0, 1.5)  # densities of the flow figure, times the calibr
 FLOW_CASES = 100  # test cases per point of the flow figure (at most --episodes)
 
 
-def flow_points(scenario: str, policy_name: str, episodes: int) -> list[tuple]:
-    """(flow, success, forced_brake) of `policy_name` at each of FLOW_FACTORS times the
-    default density, on the first test cases; the policy is not retrained."""
-    policy = load_policy(policy_name, scenario)
+def flow_points(scenario: str, policy_names: dict, episodes: int) -> dict:
+    """label -> [(flow, success, forced_brake)] of each policy in `policy_names` (label ->
+    rule or run folder) at FLOW_FACTORS times the default density, on the first test cases;
+    the policies are not retrained. The flow of a density is measured once for all."""
     base = float(default_params(scenario).scene.density)
-    pts = []
-    for f in FLOW_FACTORS:
-        params = density_params(scenario, f * base)
-        m = evaluate_policy(scenario, policy, params=params, episodes=episodes)["metrics"]
-        flow = measured_flow(scenario, params, episodes=min(episodes, 50))
-        pts.append((flow, m["success"], m["forced_brake"]))
-    return pts
+    settings = [density_params(scenario, f * base) for f in FLOW_FACTORS]
+    flows = [measured_flow(scenario, p, episodes=min(episodes, 50)) for p in settings]
+    out = {}
+    for label, name in policy_names.items():
+        policy = load_policy(name, scenario)
+        metrics = [evaluate_policy(scenario, policy, params=p, episodes=episodes)["metrics"]
+                   for p in settings]
+        out[label] = [(f, m["success"], m["forced_brake"]) for f, m in
+                      zip(flows, metrics, strict=True)]
+    return out
 
 
 def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[str, str]]:
     """The figures whose runs are in the plan; [(file name, caption)]."""
     made = []
-    methods = {(r.scenario, r.method) for r in plan}
-    if ("left_turn", "rule") in methods:
+    runs = {(r.scenario, r.method): r for r in plan}
+
+    def source(scenario, method):  # what load_policy takes for a method of the plan
+        return "rule" if method == "rule" else str(runs_dir / runs[(scenario, method)].folder)
+
+    best = {s: headline_method(s, {m for (sc, m) in runs if sc == s}) for s in SCENARIOS}
+    if ("left_turn", "rule") in runs:
         figures.velocity_figure(out / "fig_lt_rule_v.png", episode_trace("left_turn", "rule"),
                                 "Left turn, rule: speed and decisions")
         made.append(("fig_lt_rule_v.png", figures.FIGURES["fig_lt_rule_v"]))
-    if ("left_turn", "hybrid2") in methods:
-        trace = episode_trace("left_turn", str(runs_dir / "runs/left_turn/hybrid2"))
+    if ("left_turn", "hybrid2") in runs:
+        trace = episode_trace("left_turn", source("left_turn", "hybrid2"))
         figures.velocity_figure(out / "fig_lt_hrl_v.png", trace,
                                 "Left turn, HybridHRL 2-layer: speed and decisions")
         made.append(("fig_lt_hrl_v.png", figures.FIGURES["fig_lt_hrl_v"]))
-    lc = next((m for m in ("hybrid3", "hybrid2") if ("go_straight", m) in methods), None)
-    if lc is not None:
-        trace = episode_trace("go_straight", str(runs_dir / f"runs/go_straight/{lc}"))
+    if best["go_straight"] is not None:
+        trace = episode_trace("go_straight", source("go_straight", best["go_straight"]))
         figures.trajectory_figure(out / "fig_lc_example.png", trace,
                                   "Go straight, HybridHRL: trajectories and options")
         made.append(("fig_lc_example.png", figures.FIGURES["fig_lc_example"]))
     for scenario in SCENARIOS:
-        best = next((m for m in ("hybrid3", "hybrid2") if (scenario, m) in methods
-                     and not (scenario == "left_turn" and m == "hybrid3")), None)
         short = "lt" if scenario == "left_turn" else "gs"
-        for method in ("rule", best):
-            if method is None or (scenario, method) not in methods:
+        for method in ("rule", best[scenario]):
+            if method is None or (scenario, method) not in runs:
                 continue
             name = f"episode_{short}_{method}.gif"
-            source = "rule" if method == "rule" else str(runs_dir / f"runs/{scenario}/{method}")
-            outcome = episode_gif(scenario, source, out / name)
+            outcome = episode_gif(scenario, source(scenario, method), out / name)
             made.append((name, f"{scenario.replace('_', ' ')}, {LABELS[method]}, test case 0: "
                                f"{outcome}"))
     cases = min(episodes, FLOW_CASES)
     for scenario in SCENARIOS:
-        best = next((m for m in ("hybrid3", "hybrid2") if (scenario, m) in methods
-                     and not (scenario == "left_turn" and m == "hybrid3")), None)
-        if (scenario, "rule") not in methods or best is None:
+        if (scenario, "rule") not in runs or best[scenario] is None:
             continue
-        series = {"rule": flow_points(scenario, "rule", cases),
-                  LABELS[best]: flow_points(scenario, str(runs_dir / f"runs/{scenario}/{best}"),
-                                            cases)}
+        series = flow_points(scenario, {"rule": "rule", LABELS[best[scenario]]:
+                                        source(scenario, best[scenario])}, cases)
         name = f"fig_flow_{'lt' if scenario == 'left_turn' else 'gs'}.png"
         figures.flow_figure(out / name, series,
                             f"{scenario.replace('_', ' ').capitalize()}: against traffic flow")
         made.append((name, f"{scenario.replace('_', ' ')}: " + figures.FIGURES["fig_flow"]))
-    by = {(r.scenario, r.method): r for r in plan if r.trains}
-    lt = by.get(("left_turn", "hybrid2"))
+    lt = runs.get(("left_turn", "hybrid2"))
     if lt is not None:
         rows = curve_rows(runs_dir / lt.folder)
         figures.rates_figure(out / "fig_lt_succ.png", rows,
@@ -240,8 +247,8 @@ def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[
                                "Left turn, HybridHRL 2-layer: per-layer rewards")
         made += [("fig_lt_succ.png", figures.FIGURES["fig_lt_succ"]),
                   ("fig_lt_reward.png", figures.FIGURES["fig_lt_reward"])]
-    gs = {r.label: curve_rows(runs_dir / r.folder) for (s, _), r in by.items()
-          if s == "go_straight"}
+    gs = {r.label: curve_rows(runs_dir / r.folder) for (s, _), r in runs.items()
+          if s == "go_straight" and r.trains}
     if gs:
         figures.comparison_figure(out / "fig_comparison.png", gs,
                                   "Go straight: held-out success during training")

@@ -8,7 +8,7 @@ shipped policy, the paper's setting); the rule is deterministic. Columns are the
 from __future__ import annotations
 
 from hybridhrl.evaluate.tables import COLUMNS, PAPER
-from hybridhrl.report.plan import LABELS, PAPER_ROW
+from hybridhrl.report.plan import LABELS, PAPER_ROW, headline_method
 from hybridhrl.report.stats import bootstrap_interval, interquartile_mean, probability_better
 
 TITLES = {"left_turn": "Table I: left turn", "go_straight": "Table II: go straight"}
@@ -77,8 +77,8 @@ def comparisons(scenario: str, results: dict) -> list[str]:
 
 def beats_baselines(scenario: str, results: dict) -> list[str]:
     """P(HybridHRL > baseline) in success over seed pairs, for every baseline present."""
-    best = "hybrid3" if scenario == "go_straight" and "hybrid3" in results else "hybrid2"
-    if best not in results:
+    best = headline_method(scenario, results)
+    if best is None:
         return []
     out = []
     for other in results:
