@@ -5,6 +5,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hybridhrl.sim import idm
 from hybridhrl.sim.bicycle import make_ego
@@ -20,7 +22,14 @@ from hybridhrl.sim.layout import (
     route_id,
 )
 from hybridhrl.sim.signal import GREEN, RED
-from hybridhrl.sim.traffic import TrafficParams, leader_gaps, reenter, step_traffic
+from hybridhrl.sim.traffic import (
+    LATERAL_MARGIN,
+    TrafficParams,
+    leader_gaps,
+    reenter,
+    step_traffic,
+    yield_deceleration,
+)
 from hybridhrl.sim.vehicles import Vehicles
 
 P = TrafficParams()
@@ -217,14 +226,14 @@ def _crossing_gap(layout, car_s, car_speed, ego_speed, heading, clearance=1.5):
     """ego_as_leader's gap for one northbound car when the ego stands in its lane 40 m up the
     road, moving at `ego_speed` with `heading` (pi/2 is along the lane, 0 straight across)."""
     from hybridhrl.sim.drivers import EgoPose
-    from hybridhrl.sim.traffic import LATERAL_MARGIN, ego_as_leader
+    from hybridhrl.sim.traffic import ego_as_leader
 
     rid = route_id(SOUTH, STRAIGHT_INNER)
     x, y, _ = pose_on_route(layout.routes, jnp.int32(rid), jnp.float32(car_s + 40.0))
     veh = cars(rid, [car_s], car_speed)
     ego = EgoPose(x=x, y=y, heading=jnp.float32(heading), speed=jnp.float32(ego_speed))
-    gap, _ = ego_as_leader(layout, veh, ego, 4.5, 1.8, jnp.full(1, -LATERAL_MARGIN),
-                           jnp.float32(clearance))
+    gap, _, _, _ = ego_as_leader(layout, veh, ego, 4.5, 1.8, jnp.full(1, -LATERAL_MARGIN),
+                                 jnp.float32(clearance))
     return float(gap[0])
 
 
@@ -256,3 +265,60 @@ def test_reentry_treats_a_slow_ego_in_the_lane_as_the_last_car(layout):
     gap = 30.0 - 2.25 - 4.5 - 2.25  # ego centre 30 m up the route, both 4.5 m long
     v = float(behind.speed[0])  # the stopping distance to the ego is kept
     assert v * v / (2 * 1.75) - 2.0 ** 2 / (2 * 1.75) <= gap
+
+
+@settings(max_examples=200, deadline=None)
+@given(v=st.floats(0.0, 20.0), gap=st.floats(-5.0, 80.0), leaves=st.floats(0.0, 10.0),
+       clearance=st.floats(0.0, 3.0))
+def test_yield_deceleration_arrives_after_the_ego_left_or_stops_short(v, gap, leaves, clearance):
+    """Closed forms: braking at the returned a from v, the car covers d = gap - min_gap in
+    exactly T = leaves + clearance while still moving, or stops in exactly d."""
+    a = float(yield_deceleration(jnp.float32(gap), jnp.float32(v), jnp.float32(leaves),
+                                 jnp.float32(clearance), jnp.float32(2.0)))
+    d, t = max(gap - 2.0, 0.05), max(leaves + clearance, 1e-3)
+    if v - a * t >= -1e-4:  # still moving at T: covers d in T
+        assert abs(v * t - 0.5 * a * t * t - d) <= 1e-3 * max(1.0, d, v * t)
+    else:  # stops short: v^2 / (2 a) = d
+        assert abs(v * v / (2.0 * a) - d) <= 1e-3 * max(1.0, d)
+
+
+def test_yield_deceleration_is_continuous_where_the_two_laws_meet():
+    # d = v T / 2: arriving at T at standstill is stopping in d: a = v / T = v^2 / (2 d).
+    v, t = 10.0, 2.5
+    d = v * t / 2.0
+    for eps in (-1e-3, 1e-3):
+        a = float(yield_deceleration(jnp.float32(d + 2.0 + eps), jnp.float32(v),
+                                     jnp.float32(t), jnp.float32(0.0), jnp.float32(2.0)))
+        assert abs(a - v / t) < 1e-2
+
+
+def test_a_car_yields_to_a_crossing_ego_instead_of_stopping_for_it(layout):
+    """An ego crossing a northbound lane at 5 m/s, 25 m ahead of a car at 10 m/s, leaves the
+    lane in 0.69 s; the car arrives 2.2 s later at its speed, a hair inside the 1.5 s
+    clearance. It eases off by the yield law's 0.85 m/s^2, where IDM (crossing_yield off)
+    brakes hard for the ego as for a car standing in the lane."""
+    rid = route_id(SOUTH, STRAIGHT_INNER)
+    veh = cars(rid, [30.0], [10.0])
+    x, y, _ = pose_on_route(layout.routes, jnp.int32(rid), jnp.float32(55.0))
+    ego = make_ego(x, y, 0.0, 5.0)  # heading east: straight across the lane
+    seen = push_pose(pose_history(ego, DT), ego)
+    yielded = step_traffic(layout, veh, seen, 4.5, 1.8, GREEN_ALL, P, DT)
+    followed = step_traffic(layout, veh, seen, 4.5, 1.8, GREEN_ALL,
+                            P.__class__(crossing_yield=False), DT)
+    gap = 25.0 - 0.9 - 2.25  # ego's half width along the lane, the car's half length
+    leaves = (2.25 + 0.9 + LATERAL_MARGIN) / 5.0
+    expected = float(yield_deceleration(jnp.float32(gap), jnp.float32(10.0),
+                                        jnp.float32(leaves), jnp.float32(1.5),
+                                        jnp.float32(2.0)))
+    assert 0.5 < expected < 1.5
+    assert abs(float(yielded.accel[0]) + expected) < 1e-3 and bool(yielded.ego_leader[0])
+    assert float(followed.accel[0]) < -4.0 and bool(followed.ego_leader[0])
+
+
+def test_a_car_stops_for_an_ego_that_stands_across_its_lane(layout):
+    """An ego that does not move across is no crossing: the car stops behind it (IDM)."""
+    rid = route_id(SOUTH, STRAIGHT_INNER)
+    x, y, _ = pose_on_route(layout.routes, jnp.int32(rid), jnp.float32(60.0))
+    final, traj = run(layout, cars(rid, [10.0], [12.0]), 200, ego=make_ego(x, y, 0.0, 0.0))
+    gap = 60.0 - np.asarray(traj.s[:, 0]) - 0.9 - 2.25
+    assert np.all(gap > 0.0) and float(final.speed[0]) < 0.05

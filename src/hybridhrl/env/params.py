@@ -243,6 +243,7 @@ LEGACY_WORLD = {
     "drivers.late_yield_share": 0.0,
     "drivers.clearance_time": float("inf"),
     "traffic.safe_spawn": False,
+    "traffic.crossing_yield": False,
     "traffic.turn_slowdown_distance": 15.0,
     "traffic.turn_decel_share": 1.0,
 }

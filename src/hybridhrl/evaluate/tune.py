@@ -36,7 +36,7 @@ def _frange(lo, hi, step):
 
 
 GRIDS = {
-    "left_turn": {"lt_time_gap": _frange(0.6, 3.0, 0.1)},
+    "left_turn": {"lt_time_gap": _frange(0.6, 4.0, 0.2)},
     "go_straight": {
         "gs_gap_ahead": (1.0, 3.0, 6.0, 10.0),
         "gs_gap_behind": (1.0, 3.0, 6.0, 10.0),

@@ -62,6 +62,13 @@ class TrafficParams(eqx.Module):
     # `idm.safe_speed`). False: the world before human drivers (issue 14): chains capped at
     # v <= (gap - s0) / T, re-entry at most at the speed of the car ahead.
     safe_spawn: bool = True
+    # A car whose path the ego is crossing (and will leave) brakes as a driver yielding to a
+    # crossing car does: the constant deceleration that brings it to the ego's path
+    # `clearance_time` after the ego left it, or that stops it `min_gap` short of the ego
+    # when it cannot get there that late (`yield_deceleration`). False: IDM follows the
+    # crossing ego as a car standing (or, oncoming, driving) in the lane and brakes at its
+    # cap for an ego that leaves the lane in a second (the v1 world).
+    crossing_yield: bool = True
 
     def __check_init__(self):
         o = "TrafficParams"
@@ -131,7 +138,9 @@ def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoPose, ego_length, ego_w
       clearance_time: an ego crossing the path (heading across it) that will have left it
         this long before the car arrives at its current speed is no leader [s].
 
-    Returns (gap, ego_speed_along) of shape (N,), gap = FREE_GAP where the ego does not block.
+    Returns (gap, ego_speed_along, leaves_in, exit_gap) of shape (N,): gap = FREE_GAP where the
+    ego does not block; leaves_in [s] is when a crossing ego will have left the path (inf for
+    an ego that is not crossing) and exit_gap [m] the gap to where it leaves it.
     """
     s_e, lat_e, h_route = project_to_route(layout.routes, veh.route, ego.x, ego.y)
     dh = ego.heading - h_route
@@ -143,14 +152,38 @@ def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoPose, ego_length, ego_w
     ahead = s_e > veh.s
     gap = s_e - veh.s - ego_half_along - 0.5 * veh.length
     # A crossing ego leaves the path at its lateral speed: through the side it moves towards.
+    # It crosses when it heads across the path (over 30 deg) or against it (a left-turner
+    # entering the oncoming lane), moving sideways at MIN_CROSSING_SPEED or more; it leaves
+    # the path `exit_gap` ahead of the car (where it is then, at its along-route speed).
     v_lat = ego.speed * jnp.sin(dh)  # [m/s], + towards the route's left
+    v_along = ego.speed * jnp.cos(dh)  # [m/s], + the car's way
     to_leave = jnp.where(v_lat > 0.0, reach - lat_e, reach + lat_e)
     leaves_in = to_leave / jnp.maximum(jnp.abs(v_lat), MIN_CROSSING_SPEED)
-    arrives_in = jnp.maximum(gap, 0.0) / jnp.maximum(veh.speed, 1e-3)
-    clears = (s > CROSSING_SIN) & (jnp.abs(v_lat) >= MIN_CROSSING_SPEED) & (
-        leaves_in + clearance_time < arrives_in)
+    crossing = (jnp.abs(v_lat) >= MIN_CROSSING_SPEED) & ((s > CROSSING_SIN) | (v_along < 0.0))
+    exit_gap = gap + v_along * leaves_in
+    arrives_in = jnp.maximum(exit_gap, 0.0) / jnp.maximum(veh.speed, 1e-3)
+    clears = crossing & (leaves_in + clearance_time < arrives_in)
     gap = jnp.where(blocks & ahead & ~clears, gap, idm.FREE_GAP)
-    return computed_once(gap, veh.length), computed_once(ego.speed * jnp.cos(dh), veh.length)
+    return (computed_once(gap, veh.length), computed_once(v_along, veh.length),
+            jnp.where(crossing, leaves_in, jnp.inf), exit_gap)
+
+
+def yield_deceleration(gap, speed, leaves_in, clearance_time, min_gap):
+    """Constant deceleration [m/s^2] (negative: room to accelerate) with which a car at `speed`
+    reaches the point `min_gap` short of where a crossing ego leaves its path (`gap` metres
+    ahead) no sooner than `clearance_time` after the ego has left (in `leaves_in` s), or stops
+    there when it would have to stop to arrive that late. All arrays broadcast together.
+
+    With d = gap - min_gap and T = leaves_in + clearance_time: a = 2 (v T - d) / T^2 while
+    the car is still moving at T (v >= a T), else a = v^2 / (2 d), the stopping deceleration.
+    The two agree where v = a T, so the law is continuous; a car that cannot stop in d gets
+    a very large value (it brakes at its cap).
+    """
+    d = jnp.maximum(gap - min_gap, 0.05)
+    t = jnp.maximum(leaves_in + clearance_time, 1e-3)
+    a_arrive = 2.0 * (speed * t - d) / t**2
+    a_stop = speed**2 / (2.0 * d)
+    return jnp.where(speed >= a_arrive * t, a_arrive, a_stop)
 
 
 def stop_line_gap(layout: Layout, veh: Vehicles, signals, comfort_decel):
@@ -233,15 +266,23 @@ def step_traffic(
     ego = perceived_ego(ego_seen, drv.reaction_time, dt)
     depth = jnp.where(drv.late_yield, p.drivers.late_yield_depth, -LATERAL_MARGIN)
     gap_v, speed_v = leader_gaps(layout, veh)
-    gap_e, speed_e = ego_as_leader(layout, veh, ego, ego_length, ego_width, depth,
-                                   p.drivers.clearance_time)
+    gap_e, speed_e, leaves_e, exit_e = ego_as_leader(layout, veh, ego, ego_length, ego_width,
+                                                     depth, p.drivers.clearance_time)
+    # A crossing ego that will leave is yielded to (`yield_deceleration`), not followed.
+    yields = p.crossing_yield & (gap_e < idm.FREE_GAP) & (leaves_e < jnp.inf)
+    gap_f = jnp.where(yields, idm.FREE_GAP, gap_e)
     gap_s = stop_line_gap(layout, veh, signals, drv.comfort_decel)
-    gap = computed_once(jnp.minimum(jnp.minimum(gap_v, gap_e), gap_s), veh.length)
-    lead_speed = jnp.where(gap == gap_v, speed_v, jnp.where(gap == gap_e, speed_e, 0.0))
-    ego_lead = (gap != gap_v) & (gap == gap_e) & (gap_e < idm.FREE_GAP)
+    gap = computed_once(jnp.minimum(jnp.minimum(gap_v, gap_f), gap_s), veh.length)
+    lead_speed = jnp.where(gap == gap_v, speed_v, jnp.where(gap == gap_f, speed_e, 0.0))
+    follows_ego = (gap != gap_v) & (gap == gap_f) & (gap_f < idm.FREE_GAP)
     v0 = turn_speed_limit(layout, veh, p)
     acc = idm.idm_acceleration(veh.speed, v0, gap, veh.speed - lead_speed,
                                driver_idm(drv, p.idm))
+    a_yield = -yield_deceleration(exit_e, veh.speed, leaves_e, p.drivers.clearance_time,
+                                  drv.min_gap)
+    yield_binds = yields & (a_yield < acc)
+    acc = jnp.where(yield_binds, a_yield, acc)
+    ego_lead = follows_ego | yield_binds
     acc = jnp.where(ego_lead, jnp.maximum(acc, -drv.brake_cap), acc)
     acc = jnp.where(veh.held, 0.0, acc)
     s_next, v_next, acc = idm.integrate_longitudinal(veh.s, veh.speed, acc, dt)
@@ -308,8 +349,8 @@ def reenter(key, layout: Layout, veh: Vehicles, signals, p: TrafficParams,
     s_enter = 0.5 * veh.length
     if ego is not None:
         at_entry = eqx.tree_at(lambda v: v.s, veh, jnp.broadcast_to(s_enter, veh.s.shape))
-        gap_e, along_e = ego_as_leader(layout, at_entry, ego, ego_length, ego_width,
-                                       jnp.full(n, -LATERAL_MARGIN), jnp.inf)
+        gap_e, along_e, _, _ = ego_as_leader(layout, at_entry, ego, ego_length, ego_width,
+                                             jnp.full(n, -LATERAL_MARGIN), jnp.inf)
         rear_ego = s_enter + 0.5 * veh.length + gap_e
         use = p.safe_spawn & (gap_e < idm.FREE_GAP) & (rear_ego < clearance)
         clearance = jnp.where(use, rear_ego, clearance)
