@@ -60,7 +60,7 @@ class RewardParams(eqx.Module):
     lane_deviation_penalty: float = 0.1  # per metre of lane-centre deviation and step
     unsafe_ttc: float = 1.5  # [s]; time-to-collision below this is unsafe
     unsafe_penalty: float = 0.1  # per unsafe step
-    forced_brake_penalty: float = 2.0  # per step in which a car braking for the ego exceeds
+    forced_brake_penalty: float = 10.0  # per step in which a car braking for the ego exceeds
     #                                   EnvParams.hard_brake
 
     def __check_init__(self):
