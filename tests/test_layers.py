@@ -1,5 +1,7 @@
 """The layering of DESIGN.md §1, read from the source's imports (lazy ones included):
-sim < scenarios < control < env < agents < evaluate < train < report < commands.
+sim < scenarios < control < env < agents < evaluate < sumo < train < report < commands
+(sumo, the optional SUMO backend, builds on evaluate's records; commands and the report import
+it only when SUMO is asked for).
 
 A module may import its own folder and the folders below it, never a folder above it, so no
 import cycle can span two folders.
@@ -13,7 +15,7 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parent.parent / "src" / "hybridhrl"
-LAYERS = ("sim", "scenarios", "control", "env", "agents", "evaluate", "train", "report",
+LAYERS = ("sim", "scenarios", "control", "env", "agents", "evaluate", "sumo", "train", "report",
           "commands")
 BASE = ("_checks", "_io")  # helpers every layer may use; they import nothing of the package
 TOP = {"cli": "commands"}  # top-level modules that belong to a layer

@@ -84,7 +84,7 @@ class IntersectionEnv:
         )
         state = EnvState(ego=ego, vehicles=veh, task=task, step=jnp.int32(0),
                          wait_time=jnp.float32(0.0), ego_history=pose_history(ego, params.dt))
-        obs, _ = self._observe(layout, state, params)
+        obs, _ = self.observe(layout, state, params)
         return obs, state
 
     def step(self, key, state: EnvState, action, params: EnvParams):
@@ -116,28 +116,21 @@ class IntersectionEnv:
             wait_time=state.wait_time + jnp.where(waiting, params.dt, 0.0),
             ego_history=seen,
         )
-        obs, info = self._observe(layout, state, params)
-        induced = ego_induced_decel(veh)
-        collision = info.collision
-        off_road = info.off_road & ~collision
-        success = info.success & ~collision & ~off_road
-        stuck = (state.wait_time >= params.stuck_limit) & ~collision & ~off_road & ~success
-        time_up = (state.step >= params.max_steps) & ~collision & ~off_road & ~success & ~stuck
-        # A car reacting to the ego braked harder than `hard_brake` (a success that forced
-        # someone into a hard stop is not a safe success), and how hard [m/s^2, >= 0].
-        info = info.replace(collision=collision, off_road=off_road, success=success,
-                            timeout=stuck | time_up, stuck=stuck,
-                            forced_brake=induced > params.hard_brake, induced_decel=induced)
+        obs, info = self.observe(layout, state, params)
+        info, terminated, time_up = events.finish(info, state, ego_induced_decel(veh), params)
         reward = default_reward(info, params.reward)
-        terminated = collision | off_road | success | stuck
         return obs, state, reward, terminated, time_up, info
 
     # ------------------------------------------------------------------ observation
-    def _observe(self, layout: Layout, state: EnvState, params: EnvParams):
+    def observe(self, layout: Layout, state: EnvState, params: EnvParams, poses=None):
         """Observation vector and the step's `StepInfo` with the raw events (before
-        precedence; timeout and stuck are left False for `step` to fill)."""
+        precedence, `events.finish`; timeout and stuck are left False).
+
+        `poses` (x, y, heading), each (N,), are the background cars' poses when another
+        simulator gives them (`hybridhrl.sumo`); by default their poses on their routes.
+        """
         ego, veh = state.ego, state.vehicles
-        vx, vy, vh = vehicle_poses(layout, veh)
+        vx, vy, vh = vehicle_poses(layout, veh) if poses is None else poses
         vvx, vvy = vehicle_velocity(vh, veh.speed)
         evx, evy = ego.speed * jnp.cos(ego.heading), ego.speed * jnp.sin(ego.heading)
         radius = 0.5 * (params.ego.width + veh.width) + TTC_MARGIN

@@ -67,10 +67,17 @@ def evaluate_policy(scenario: str, policy, *, policy_name: str | None = None,
     rec, _ = rollout(env, policy, params, keys, chunk=chunk, progress=progress)
     jax.block_until_ready(rec)
     wall = time.perf_counter() - t0
+    return result_document(name, policy_name or getattr(policy, "name", type(policy).__name__),
+                           episodes, seed, rec, params, wall)
+
+
+def result_document(scenario: str, policy_name: str, episodes: int, seed: int, rec, params,
+                    wall: float) -> dict:
+    """The result document of `episodes` records `rec` (E,) of `seed` on `scenario`."""
     return {
         "format_version": RESULT_VERSION,
-        "scenario": name,
-        "policy": policy_name or getattr(policy, "name", type(policy).__name__),
+        "scenario": scenario,
+        "policy": policy_name,
         "episodes": int(episodes),
         "seed": int(seed),
         "metrics": summarize(rec, float(params.dt)),

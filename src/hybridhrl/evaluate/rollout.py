@@ -26,7 +26,8 @@ from hybridhrl.env.rewards import (
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 
 __all__ = ["COLLISION", "OFF_ROAD", "OUTCOMES", "SUCCESS", "TIMEOUT", "EpisodeRecord",
-           "Trajectory", "as_dynamic", "case_keys", "episode_batch", "rollout"]
+           "Trajectory", "as_dynamic", "case_keys", "case_split", "episode_batch", "record_step",
+           "rollout", "start_record", "step_keys"]
 
 
 class EpisodeRecord(eqx.Module):
@@ -67,6 +68,16 @@ def case_keys(seed: int = EVAL_SEED, episodes: int = NUM_TEST_CASES):
     return jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.arange(episodes))
 
 
+def case_split(key):
+    """An episode's key -> (reset, policy init, run) keys."""
+    return jax.random.split(key, 3)
+
+
+def step_keys(k_run, t):
+    """(act, env step) keys of step `t` of a run."""
+    return jax.random.split(jax.random.fold_in(k_run, t))
+
+
 def _freeze(done, old, new):
     return jax.tree_util.tree_map(lambda o, n: jnp.where(done, o, n), old, new)
 
@@ -76,42 +87,53 @@ def _outcome(info):
         info.off_road, OFF_ROAD, jnp.where(info.success, SUCCESS, TIMEOUT))).astype(jnp.int32)
 
 
-def _episode(env, policy, params, num_steps: int, trajectory: bool, key):
-    k_reset, k_init, k_run = jax.random.split(key, 3)
-    obs, state = env.reset(k_reset, params)
-    pstate = policy.init(k_init, obs, state, params)
+def start_record(task) -> EpisodeRecord:
+    """The record of an episode before its first step (`task`: the scene's `Task`)."""
     f0 = jnp.float32(0.0)
-    rec = EpisodeRecord(
+    return EpisodeRecord(
         outcome=jnp.int32(TIMEOUT), steps=jnp.int32(0), ret=f0, behavior_reward=f0,
         throttle_reward=f0, steering_reward=f0, min_ttc=jnp.float32(TTC_MAX), jerk_sum=f0,
         proactive_steps=jnp.int32(0), forced_brake=jnp.bool_(False), max_induced_decel=f0,
-        start_lane=state.task.start_lane,
-        blocked_lane=state.task.blocked_lane,
+        start_lane=task.start_lane,
+        blocked_lane=task.blocked_lane,
     )
+
+
+def record_step(rec: EpisodeRecord, info, reward, option, ended, params) -> EpisodeRecord:
+    """`rec` after one more step: its `StepInfo`, scalar reward, the option that was active
+    (its hybrid rewards) and whether the episode ended with it."""
+    hr = hybrid_reward(info, option, params.reward)
+    return EpisodeRecord(
+        outcome=jnp.where(ended, _outcome(info), rec.outcome),
+        steps=rec.steps + 1,
+        ret=rec.ret + reward,
+        behavior_reward=rec.behavior_reward + hr["behavior"],
+        throttle_reward=rec.throttle_reward + hr["throttle"],
+        steering_reward=rec.steering_reward + hr["steering"],
+        min_ttc=jnp.minimum(rec.min_ttc, info.min_ttc),
+        jerk_sum=rec.jerk_sum + jnp.hypot(info.jerk_long, info.jerk_lat),
+        proactive_steps=rec.proactive_steps + (option == 1).astype(jnp.int32),
+        forced_brake=rec.forced_brake | info.forced_brake,
+        max_induced_decel=jnp.maximum(rec.max_induced_decel, info.induced_decel),
+        start_lane=rec.start_lane,
+        blocked_lane=rec.blocked_lane,
+    )
+
+
+def _episode(env, policy, params, num_steps: int, trajectory: bool, key):
+    k_reset, k_init, k_run = case_split(key)
+    obs, state = env.reset(k_reset, params)
+    pstate = policy.init(k_init, obs, state, params)
+    rec = start_record(state.task)
 
     def body(carry, t):
         obs, state, pstate, rec, done = carry
-        k_act, k_step = jax.random.split(jax.random.fold_in(k_run, t))
+        k_act, k_step = step_keys(k_run, t)
         out, pstate_new = policy.act(k_act, pstate, obs, state, params)
         obs_new, state_new, reward, term, trunc, info = env.step(k_step, state, out.action,
                                                                  params)
-        hr = hybrid_reward(info, out.option, params.reward)
         ended = term | trunc
-        rec_new = EpisodeRecord(
-            outcome=jnp.where(ended, _outcome(info), rec.outcome),
-            steps=rec.steps + 1,
-            ret=rec.ret + reward,
-            behavior_reward=rec.behavior_reward + hr["behavior"],
-            throttle_reward=rec.throttle_reward + hr["throttle"],
-            steering_reward=rec.steering_reward + hr["steering"],
-            min_ttc=jnp.minimum(rec.min_ttc, info.min_ttc),
-            jerk_sum=rec.jerk_sum + jnp.hypot(info.jerk_long, info.jerk_lat),
-            proactive_steps=rec.proactive_steps + (out.option == 1).astype(jnp.int32),
-            forced_brake=rec.forced_brake | info.forced_brake,
-            max_induced_decel=jnp.maximum(rec.max_induced_decel, info.induced_decel),
-            start_lane=rec.start_lane,
-            blocked_lane=rec.blocked_lane,
-        )
+        rec_new = record_step(rec, info, reward, out.option, ended, params)
         carry_new = (obs_new, state_new, pstate_new, rec_new, done | ended)
         carry_out = _freeze(done, carry, carry_new)
         trace = None

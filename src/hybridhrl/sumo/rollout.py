@@ -1,0 +1,274 @@
+"""Evaluate any policy in SUMO traffic on our seeded test cases.
+
+The host loop of one episode, every 0.1 s:
+
+    SUMO state -> our EnvState (cars projected onto our routes) -> observation and events
+    (`IntersectionEnv.observe`, `events.finish`: the same code as our world) -> policy (jitted
+    once) -> our bicycle model steps the ego -> `SumoWorld.step` places it and advances SUMO.
+
+Only the traffic comes from SUMO: the ego, its controllers, the observation, the events and
+the records are ours. The key of test case i is split as in `hybridhrl.evaluate.rollout`
+(reset, policy init, run; step t acts with `step_keys(run, t)[0]`), so the scene, the ego's
+start and the policy's draws are those of our world's case i; step 0's env-step key, which
+drives our world's traffic draws, seeds SUMO and its entries.
+
+Forced brake: a car braking while it reacts to the ego, which is when SUMO has the ego as its
+leader or as a foe on the junction ahead (`SumoWorld`), or when the ego intrudes into its
+path ahead nearer than any other car (`hybridhrl.sim.traffic.ego_as_leader`, the test our
+world's drivers use).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hybridhrl.env import events
+from hybridhrl.env.rewards import default_reward
+from hybridhrl.env.state import EnvState
+from hybridhrl.evaluate.harness import result_document
+from hybridhrl.evaluate.policies import env_for
+from hybridhrl.evaluate.rollout import (
+    EpisodeRecord,
+    as_dynamic,
+    case_keys,
+    case_split,
+    record_step,
+    start_record,
+    step_keys,
+)
+from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
+from hybridhrl.scenarios.base import canonical_name, layout_of
+from hybridhrl.sim import idm
+from hybridhrl.sim.bicycle import step_bicycle
+from hybridhrl.sim.drivers import EgoPose, constant_drivers, pose_history
+from hybridhrl.sim.layout import project_to_route
+from hybridhrl.sim.traffic import LATERAL_MARGIN, ego_as_leader, ego_induced_decel, leader_gaps
+from hybridhrl.sim.vehicles import Vehicles
+from hybridhrl.sumo.world import CAR_COLUMNS, DEFAULT_SLOTS, SumoWorld
+
+
+def unpack_cars(packed) -> dict:
+    """`CarArrays.pack()` (N, len(CAR_COLUMNS)) as a dict of typed columns."""
+    cols = {name: packed[:, i] for i, name in enumerate(CAR_COLUMNS)}
+    cols["route"] = cols["route"].astype(jnp.int32)
+    for flag in ("valid", "held", "sumo_reacts"):
+        cols[flag] = cols[flag] > 0.5
+    return cols
+
+
+def sumo_vehicles(layout, params, cars, ego):
+    """Our `Vehicles` (N,) and their poses from SUMO's cars (`unpack_cars`) and the ego.
+
+    Each car's arc length is its centre projected onto its route; `ego_leader` marks the cars
+    that react to the ego (see the module docstring).
+    """
+    n = cars["x"].shape[-1]
+    s, _, _ = project_to_route(layout.routes, cars["route"], cars["x"], cars["y"])
+    ones = jnp.ones(n, jnp.float32)
+    zeros = jnp.zeros(n, bool)
+    veh = Vehicles(
+        route=cars["route"], s=s, speed=cars["speed"], accel=cars["accel"],
+        desired_speed=cars["desired_speed"], length=ones * params.scene.vehicle_length,
+        width=ones * params.scene.vehicle_width, valid=cars["valid"], held=cars["held"],
+        recycle=zeros, entry_gap=ones * params.traffic.entry_gap_min,
+        driver=constant_drivers(n, params.traffic.idm), ego_leader=zeros)
+    pose = EgoPose(x=ego.x, y=ego.y, heading=ego.heading, speed=ego.speed)
+    gap_e, _ = ego_as_leader(layout, veh, pose, params.ego.length, params.ego.width,
+                             jnp.full(n, -LATERAL_MARGIN), jnp.inf)
+    gap_v, _ = leader_gaps(layout, veh)
+    intrudes = (gap_e < idm.FREE_GAP) & (gap_e < gap_v)
+    reacts = cars["valid"] & ~cars["held"] & (cars["sumo_reacts"] | intrudes)
+    veh = eqx.tree_at(lambda v: v.ego_leader, veh, reacts)
+    return veh, (cars["x"], cars["y"], cars["heading"])
+
+
+def make_stepper(env, policy, params):
+    """The jitted step of a SUMO episode for `env`, `policy` and `params` (closed over: one
+    compile, and a call passes only the step's arrays).
+
+    `step(ego, packed cars, task, t, carry, run key, first)`: the events and record of reaching
+    state `t` (the ego and SUMO's cars now; none on the `first` call, t = 0), then the
+    policy's action and our bicycle model's next ego. Returns (ego next, carry, host) with
+    `carry` = (policy state, option acting, EpisodeRecord, waiting time [s]) and `host` the
+    (6,) vector the host loop reads: the next ego's x, y, heading, speed, whether the episode
+    ended, the option chosen now.
+    """
+    p = params
+
+    def step(ego, packed, task, t, carry, k_run, first):
+        pstate, option, rec, wait_time = carry
+        cars = unpack_cars(packed)
+        k_act, _ = step_keys(k_run, t)
+        layout = layout_of(p)
+        wait_time = jnp.where(first, 0.0,
+                              wait_time + jnp.where(ego.speed < p.wait_speed, p.dt, 0.0))
+        veh, poses = sumo_vehicles(layout, p, cars, ego)
+        st = EnvState(ego=ego, vehicles=veh, task=task, step=t, wait_time=wait_time,
+                      ego_history=pose_history(ego, p.dt))
+        obs, info = env.observe(layout, st, p, poses)
+        info, term, trunc = events.finish(info, st, ego_induced_decel(veh), p)
+        ended = (term | trunc) & ~first
+        stepped = record_step(rec, info, default_reward(info, p.reward), option, ended, p)
+        rec = jax.tree_util.tree_map(lambda a, b: jnp.where(first, a, b), rec, stepped)
+        out, pstate = policy.act(k_act, pstate, obs, st, p)
+        ego_next = step_bicycle(ego, out.action[0], out.action[1], p.ego, p.dt)
+        host = jnp.stack([ego_next.x, ego_next.y, ego_next.heading, ego_next.speed,
+                          ended.astype(jnp.float32), out.option.astype(jnp.float32)])
+        return ego_next, (pstate, out.option, rec, wait_time), host
+
+    def init(ego, packed, task, k_init):
+        cars = unpack_cars(packed)
+        layout = layout_of(p)
+        veh, poses = sumo_vehicles(layout, p, cars, ego)
+        st = EnvState(ego=ego, vehicles=veh, task=task, step=jnp.int32(0),
+                      wait_time=jnp.float32(0.0), ego_history=pose_history(ego, p.dt))
+        obs, _ = env.observe(layout, st, p, poses)
+        return (policy.init(k_init, obs, st, p), jnp.int32(-1), start_record(task),
+                jnp.float32(0.0))
+
+    return jax.jit(init), jax.jit(step)
+
+
+@dataclass
+class EpisodeTrace:
+    """What one SUMO episode looked like, per step t = 0..T (for rendering and checks)."""
+
+    ego: np.ndarray  # (T + 1, 4) x, y, heading, speed
+    option: np.ndarray  # (T + 1,) option chosen at t (-1 after the end)
+    cars: list  # per step: (M, 4) x, y, heading, speed of the valid cars
+    collisions: int  # collisions SUMO itself reported
+    teleports: int  # vehicles SUMO teleported (none expected: teleporting is off)
+    overflow: int  # most cars left out of the slots in one step
+
+
+def _ego_row(ego) -> np.ndarray:
+    return np.array([float(ego.x), float(ego.y), float(ego.heading), float(ego.speed)])
+
+
+def run_episode(world: SumoWorld, stepper, params, case, *, trace: bool = False):
+    """One SUMO episode of a test case (`case_inputs` of one case): (EpisodeRecord of one
+    episode, EpisodeTrace or None, SUMO's counts (collisions, teleports, overflow))."""
+    init, step = stepper
+    (ego, veh, task), k_init, k_run, seed = case
+    world.reset(ego, veh, task, int(seed))
+    cars = world.cars(ego)
+    carry = init(ego, cars.pack(), task, k_init)
+    pose = _ego_row(ego)
+    rows, opts, car_rows = [], [], []
+    overflow, collisions, teleports = cars.overflow, 0, 0
+    for t in range(int(params.max_steps) + 1):
+        if t > 0:
+            world.step(pose)
+            collisions += len(world.collisions())
+            teleports += world.lib.simulation.getStartingTeleportNumber()
+            cars = world.cars(pose)
+            overflow = max(overflow, cars.overflow)
+        ego_next, carry, host = step(ego, cars.pack(), task, t, carry, k_run, t == 0)
+        host = np.asarray(host)
+        if trace:
+            rows.append(pose)
+            opts.append(int(host[5]))
+            car_rows.append(cars.rows())
+        if host[4] > 0.5:
+            break
+        ego, pose = ego_next, host[:4]
+    tr = None
+    if trace:
+        tr = EpisodeTrace(ego=np.stack(rows), option=np.asarray(opts), cars=car_rows,
+                          collisions=collisions, teleports=teleports, overflow=overflow)
+    return carry[2], tr, (collisions, teleports, overflow)
+
+
+@eqx.filter_jit
+def _cases(env, keys, params):
+    def one(key):
+        k_reset, k_init, k_run = case_split(key)
+        _, k_step0 = step_keys(k_run, 0)
+        seed = jax.random.bits(k_step0, (), jnp.uint32) % jnp.uint32(2**31 - 1)
+        return env.reset(k_reset, params)[1], k_init, k_run, seed
+
+    return jax.vmap(one)(keys)
+
+
+def case_inputs(env, params, keys):
+    """Per case of `keys` (E, 2), as numpy: our initial scene (ego, vehicles, task), the
+    policy-init and run keys, and SUMO's seed (from step 0's env-step key, which drives our
+    world's traffic draws)."""
+    state, k_init, k_run, seed = _cases(env, keys, as_dynamic(params))
+    scenes = (state.ego, state.vehicles, state.task)
+    return jax.tree_util.tree_map(np.asarray, (scenes, k_init, k_run, seed))
+
+
+_STEPPERS: dict = {}  # (env, id(policy), id(params)) -> (policy, params, stepper)
+
+
+def stepper_for(env, policy, params):
+    """`make_stepper`, compiled once per env, policy object and params object."""
+    key = (env, id(policy), id(params))
+    hit = _STEPPERS.get(key)
+    if hit is None or hit[0] is not policy or hit[1] is not params:
+        if len(_STEPPERS) >= 8:
+            _STEPPERS.pop(next(iter(_STEPPERS)))
+        hit = _STEPPERS[key] = (policy, params, make_stepper(env, policy, params))
+    return hit[2]
+
+
+def _case(scenes, i):
+    return jax.tree_util.tree_map(lambda a: a[i], scenes)
+
+
+def _car_rows(cars) -> np.ndarray:
+    m = cars.valid
+    return np.stack([cars.x[m], cars.y[m], cars.heading[m], cars.speed[m]], axis=-1)
+
+
+def stack_records(recs: list[EpisodeRecord]) -> EpisodeRecord:
+    return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *recs)
+
+
+def evaluate_sumo(scenario: str, policy, *, policy_name: str | None = None,
+                  episodes: int = NUM_TEST_CASES, seed: int = EVAL_SEED, params=None,
+                  model: str = "krauss", slots: int = DEFAULT_SLOTS, progress=None,
+                  trace_cases=()) -> dict:
+    """Roll `policy` out in SUMO traffic on `episodes` test cases of `seed`: the result
+    document of `hybridhrl.evaluate.harness.evaluate_policy`, plus `backend`, `sumo_model`
+    and SUMO's own counts (`sumo`); with `trace_cases`, the `EpisodeTrace`s of those case
+    indices under the key `traces` (not JSON; pop it before writing)."""
+    from hybridhrl.env.params import default_params
+
+    name = canonical_name(scenario)
+    env = env_for(name, policy)
+    params = default_params(name) if params is None else params
+    keys = case_keys(seed, episodes)
+    cases = case_inputs(env, params, keys)
+    stepper = stepper_for(env, policy, params)
+    recs, traces = [], {}
+    totals = {"collisions_reported": 0, "teleports": 0, "max_overflow": 0}
+    t0 = time.perf_counter()
+    with SumoWorld(params, model=model, slots=slots, scenario=name) as world:
+        for i in range(episodes):
+            rec, tr, (col, tele, over) = run_episode(world, stepper, params, _case(cases, i),
+                                                     trace=i in trace_cases)
+            recs.append(rec)
+            totals["collisions_reported"] += col
+            totals["teleports"] += tele
+            totals["max_overflow"] = max(totals["max_overflow"], over)
+            if tr is not None:
+                traces[i] = tr
+            if progress is not None:
+                progress(1)
+    wall = time.perf_counter() - t0
+    doc = result_document(name, policy_name or getattr(policy, "name", type(policy).__name__),
+                          episodes, seed, stack_records(recs), params, wall)
+    doc["backend"] = "sumo"
+    doc["sumo_model"] = model
+    doc["sumo"] = totals
+    if trace_cases:
+        doc["traces"] = traces
+    return doc
