@@ -2,25 +2,32 @@
 
     hybridhrl evaluate --scenario left-turn --policy rule [--episodes N] [--seed S] [--out FILE]
     hybridhrl evaluate --policy RUN_DIR/policy.ckpt [--train-seed I | --ensemble]
+    hybridhrl evaluate --backend sumo --scenario left-turn --policy rule [--sumo-model idm]
 
 The test cases come from the fixed evaluation seed (`hybridhrl.evaluate.seeds.EVAL_SEED`,
 disjoint from tuning and training seeds); `--out` writes the result JSON whose top-level keys
 `scenario`, `policy`, `episodes`, `seed`, `metrics` are stable (see `evaluate.harness`).
+`--backend sumo` runs the same cases in SUMO's traffic (`hybridhrl.sumo`, the `sumo` extra)
+and adds `backend`, `sumo_model` and SUMO's own counts (`sumo`) to the JSON.
 """
 
 from __future__ import annotations
 
 from hybridhrl.commands import (
+    UserError,
     add_cases_arguments,
     add_scenario_argument,
     check_output_file,
     check_policy,
+    choice_type,
     int_in,
     policy_scenarios,
     progress,
 )
 
 CHUNK = 100  # episodes per compiled call (drives the progress bar)
+BACKENDS = ("jax", "sumo")
+SUMO_MODELS = ("krauss", "idm")
 
 
 def add_arguments(parser):
@@ -41,15 +48,52 @@ def add_arguments(parser):
                         "`hybridhrl train --seeds N` stores seeds 0 to N-1)")
     parser.add_argument("--no-paper", action="store_true",
                         help="do not print the paper's rows beside ours")
+    parser.add_argument("--backend", type=choice_type(BACKENDS, "backend"), default="jax",
+                        help="jax: our simulator (default); sumo: the same cases in SUMO "
+                        "traffic (needs pip install 'hybridhrl[sumo]')")
+    parser.add_argument("--sumo-model", type=choice_type(SUMO_MODELS, "SUMO model"),
+                        default=None, help="with --backend sumo: SUMO's car-following model "
+                        "of the traffic, krauss (default) or idm")
+
+
+def check_backend(args) -> None:
+    """UserError for --sumo-model without --backend sumo, or SUMO not installed."""
+    if args.backend != "sumo":
+        if args.sumo_model is not None:
+            raise UserError("--sumo-model needs --backend sumo")
+        return
+    from hybridhrl.sumo import INSTALL_HINT, available
+
+    if not available():
+        raise UserError(f"--backend sumo needs SUMO, which is not installed: {INSTALL_HINT}")
+
+
+def _run_one(args, scenario, policy, label, episodes, seed, bar):
+    """The result document of one scenario on the chosen backend."""
+    if args.backend == "jax":
+        from hybridhrl.evaluate.harness import evaluate_policy
+
+        return evaluate_policy(scenario, policy, policy_name=label, episodes=episodes,
+                               seed=seed, chunk=min(CHUNK, episodes), progress=bar.update)
+    from hybridhrl.sumo import SumoError, SumoUnavailable
+    from hybridhrl.sumo.rollout import evaluate_sumo
+
+    try:
+        return evaluate_sumo(scenario, policy, policy_name=label, episodes=episodes,
+                             seed=seed, model=args.sumo_model or "krauss",
+                             progress=bar.update)
+    except (SumoError, SumoUnavailable) as e:
+        raise UserError(str(e)) from None
 
 
 def run(args) -> int:
     out = None if args.out is None else check_output_file(args.out, (".json",))
+    check_backend(args)
     scenarios = policy_scenarios(args.policy, args.scenario)  # a checkpoint knows its scenario
     policies = {s: check_policy(args.policy, s, ensemble=args.ensemble,
                                 train_seed=args.train_seed) for s in scenarios}
 
-    from hybridhrl.evaluate.harness import enable_compilation_cache, evaluate_policy, write_result
+    from hybridhrl.evaluate.harness import enable_compilation_cache, write_result
     from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
     from hybridhrl.evaluate.tables import format_table, with_paper
 
@@ -63,10 +107,9 @@ def run(args) -> int:
         label = f"{args.policy} (seed {args.train_seed})"
     docs = []
     for scenario in scenarios:
-        with progress(episodes, f"{scenario} {label} (compile + run)", unit="ep") as bar:
-            doc = evaluate_policy(scenario, policies[scenario], policy_name=label,
-                                  episodes=episodes, seed=seed, chunk=min(CHUNK, episodes),
-                                  progress=bar.update)
+        where = "" if args.backend == "jax" else f" in SUMO ({args.sumo_model or 'krauss'})"
+        with progress(episodes, f"{scenario} {label}{where} (compile + run)", unit="ep") as bar:
+            doc = _run_one(args, scenario, policies[scenario], label, episodes, seed, bar)
         if args.train_seed is not None:
             doc["train_seed"] = args.train_seed  # as in `hybridhrl train`'s eval_seed{i}.json
         docs.append(doc)
@@ -74,7 +117,7 @@ def run(args) -> int:
         rows = [(label, m)]
         if not args.no_paper:
             rows = with_paper(scenario, rows)
-        title = (f"{scenario.replace('_', '-')}: {label}, {episodes} test cases, "
+        title = (f"{scenario.replace('_', '-')}{where}: {label}, {episodes} test cases, "
                  f"seed {seed}, density {doc['density']:g} veh/km/lane")
         print(format_table(rows, title))
         ttc = m["time_to_cross"]

@@ -88,20 +88,18 @@ def sumo_vehicles(layout, params, cars, ego):
     return veh, (cars["x"], cars["y"], cars["heading"])
 
 
-def make_stepper(env, policy, params):
-    """The jitted step of a SUMO episode for `env`, `policy` and `params` (closed over: one
-    compile, and a call passes only the step's arrays).
+def make_stepper(env, policy):
+    """The jitted step of a SUMO episode for `env` and `policy` (closed over: one compile per
+    policy, for any numeric `EnvParams` passed through `as_dynamic`).
 
-    `step(ego, packed cars, task, t, carry, run key, first)`: the events and record of reaching
-    state `t` (the ego and SUMO's cars now; none on the `first` call, t = 0), then the
+    `step(params, ego, packed cars, task, t, carry, run key, first)`: the events and record
+    of reaching state `t` (the ego and SUMO's cars now; none on the `first` call, t = 0), then the
     policy's action and our bicycle model's next ego. Returns (ego next, carry, host) with
     `carry` = (policy state, option acting, EpisodeRecord, waiting time [s]) and `host` the
     (6,) vector the host loop reads: the next ego's x, y, heading, speed, whether the episode
     ended, the option chosen now.
     """
-    p = params
-
-    def step(ego, packed, task, t, carry, k_run, first):
+    def step(p, ego, packed, task, t, carry, k_run, first):
         pstate, option, rec, wait_time = carry
         cars = unpack_cars(packed)
         k_act, _ = step_keys(k_run, t)
@@ -122,7 +120,7 @@ def make_stepper(env, policy, params):
                           ended.astype(jnp.float32), out.option.astype(jnp.float32)])
         return ego_next, (pstate, out.option, rec, wait_time), host
 
-    def init(ego, packed, task, k_init):
+    def init(p, ego, packed, task, k_init):
         cars = unpack_cars(packed)
         layout = layout_of(p)
         veh, poses = sumo_vehicles(layout, p, cars, ego)
@@ -140,6 +138,7 @@ class EpisodeTrace:
     """What one SUMO episode looked like, per step t = 0..T (for rendering and checks)."""
 
     ego: np.ndarray  # (T + 1, 4) x, y, heading, speed
+    sumo_ego: np.ndarray  # (T + 1, 3) x, y, heading of the ego as SUMO has it
     option: np.ndarray  # (T + 1,) option chosen at t (-1 after the end)
     cars: list  # per step: (M, 4) x, y, heading, speed of the valid cars
     collisions: int  # collisions SUMO itself reported
@@ -152,15 +151,16 @@ def _ego_row(ego) -> np.ndarray:
 
 
 def run_episode(world: SumoWorld, stepper, params, case, *, trace: bool = False):
-    """One SUMO episode of a test case (`case_inputs` of one case): (EpisodeRecord of one
-    episode, EpisodeTrace or None, SUMO's counts (collisions, teleports, overflow))."""
+    """One SUMO episode of a test case (`case_inputs`): (EpisodeRecord of one episode,
+    EpisodeTrace or None, SUMO's counts (collisions, teleports, overflow))."""
     init, step = stepper
+    dyn = as_dynamic(params)
     (ego, veh, task), k_init, k_run, seed = case
     world.reset(ego, veh, task, int(seed))
     cars = world.cars(ego)
-    carry = init(ego, cars.pack(), task, k_init)
+    carry = init(dyn, ego, cars.pack(), task, k_init)
     pose = _ego_row(ego)
-    rows, opts, car_rows = [], [], []
+    rows, opts, car_rows, sumo_rows = [], [], [], []
     overflow, collisions, teleports = cars.overflow, 0, 0
     for t in range(int(params.max_steps) + 1):
         if t > 0:
@@ -169,10 +169,11 @@ def run_episode(world: SumoWorld, stepper, params, case, *, trace: bool = False)
             teleports += world.lib.simulation.getStartingTeleportNumber()
             cars = world.cars(pose)
             overflow = max(overflow, cars.overflow)
-        ego_next, carry, host = step(ego, cars.pack(), task, t, carry, k_run, t == 0)
+        ego_next, carry, host = step(dyn, ego, cars.pack(), task, t, carry, k_run, t == 0)
         host = np.asarray(host)
         if trace:
             rows.append(pose)
+            sumo_rows.append(np.asarray(cars.ego))
             opts.append(int(host[5]))
             car_rows.append(cars.rows())
         if host[4] > 0.5:
@@ -180,52 +181,41 @@ def run_episode(world: SumoWorld, stepper, params, case, *, trace: bool = False)
         ego, pose = ego_next, host[:4]
     tr = None
     if trace:
-        tr = EpisodeTrace(ego=np.stack(rows), option=np.asarray(opts), cars=car_rows,
+        tr = EpisodeTrace(ego=np.stack(rows), sumo_ego=np.stack(sumo_rows),
+                          option=np.asarray(opts), cars=car_rows,
                           collisions=collisions, teleports=teleports, overflow=overflow)
     return carry[2], tr, (collisions, teleports, overflow)
 
 
 @eqx.filter_jit
-def _cases(env, keys, params):
-    def one(key):
-        k_reset, k_init, k_run = case_split(key)
-        _, k_step0 = step_keys(k_run, 0)
-        seed = jax.random.bits(k_step0, (), jnp.uint32) % jnp.uint32(2**31 - 1)
-        return env.reset(k_reset, params)[1], k_init, k_run, seed
-
-    return jax.vmap(one)(keys)
+def _case(env, key, params):
+    k_reset, k_init, k_run = case_split(key)
+    _, k_step0 = step_keys(k_run, 0)
+    seed = jax.random.bits(k_step0, (), jnp.uint32) % jnp.uint32(2**31 - 1)
+    return env.reset(k_reset, params)[1], k_init, k_run, seed
 
 
-def case_inputs(env, params, keys):
-    """Per case of `keys` (E, 2), as numpy: our initial scene (ego, vehicles, task), the
-    policy-init and run keys, and SUMO's seed (from step 0's env-step key, which drives our
-    world's traffic draws)."""
-    state, k_init, k_run, seed = _cases(env, keys, as_dynamic(params))
+def case_inputs(env, params, key):
+    """What test case `key` (2,) needs, as numpy: our initial scene (ego, vehicles, task),
+    the policy-init and run keys, and SUMO's seed (from step 0's env-step key, which drives
+    our world's traffic draws). One compile per env, for any number of cases."""
+    state, k_init, k_run, seed = _case(env, key, as_dynamic(params))
     scenes = (state.ego, state.vehicles, state.task)
     return jax.tree_util.tree_map(np.asarray, (scenes, k_init, k_run, seed))
 
 
-_STEPPERS: dict = {}  # (env, id(policy), id(params)) -> (policy, params, stepper)
+_STEPPERS: dict = {}  # (env, id(policy)) -> (policy, stepper)
 
 
-def stepper_for(env, policy, params):
-    """`make_stepper`, compiled once per env, policy object and params object."""
-    key = (env, id(policy), id(params))
+def stepper_for(env, policy):
+    """`make_stepper`, compiled once per env and policy object."""
+    key = (env, id(policy))
     hit = _STEPPERS.get(key)
-    if hit is None or hit[0] is not policy or hit[1] is not params:
+    if hit is None or hit[0] is not policy:
         if len(_STEPPERS) >= 8:
             _STEPPERS.pop(next(iter(_STEPPERS)))
-        hit = _STEPPERS[key] = (policy, params, make_stepper(env, policy, params))
-    return hit[2]
-
-
-def _case(scenes, i):
-    return jax.tree_util.tree_map(lambda a: a[i], scenes)
-
-
-def _car_rows(cars) -> np.ndarray:
-    m = cars.valid
-    return np.stack([cars.x[m], cars.y[m], cars.heading[m], cars.speed[m]], axis=-1)
+        hit = _STEPPERS[key] = (policy, make_stepper(env, policy))
+    return hit[1]
 
 
 def stack_records(recs: list[EpisodeRecord]) -> EpisodeRecord:
@@ -246,15 +236,15 @@ def evaluate_sumo(scenario: str, policy, *, policy_name: str | None = None,
     env = env_for(name, policy)
     params = default_params(name) if params is None else params
     keys = case_keys(seed, episodes)
-    cases = case_inputs(env, params, keys)
-    stepper = stepper_for(env, policy, params)
+    stepper = stepper_for(env, policy)
     recs, traces = [], {}
     totals = {"collisions_reported": 0, "teleports": 0, "max_overflow": 0}
     t0 = time.perf_counter()
     with SumoWorld(params, model=model, slots=slots, scenario=name) as world:
         for i in range(episodes):
-            rec, tr, (col, tele, over) = run_episode(world, stepper, params, _case(cases, i),
-                                                     trace=i in trace_cases)
+            rec, tr, (col, tele, over) = run_episode(
+                world, stepper, params, case_inputs(env, params, keys[i]),
+                trace=i in trace_cases)
             recs.append(rec)
             totals["collisions_reported"] += col
             totals["teleports"] += tele

@@ -70,6 +70,7 @@ class CarArrays:
     held: np.ndarray  # bool, stands still for the whole episode (the go-straight blocker)
     sumo_reacts: np.ndarray  # bool, SUMO has the ego as this car's leader or junction foe
     overflow: int = 0  # cars in SUMO beyond the slots (the farthest from the ego left out)
+    ego: tuple = ()  # the ego's centre x, y [m] and heading [rad] as SUMO has it
 
     def pack(self) -> np.ndarray:
         """One float32 array (N, len(CAR_COLUMNS)) for the jitted step."""
@@ -166,7 +167,7 @@ class SumoWorld:
                 "--time-to-teleport", "-1", "--collision.action", "warn",
                 "--collision.check-junctions", "true", "--collision.mingap-factor", "0",
                 "--no-step-log", "true", "--no-warnings", "true", "--xml-validation", "never",
-                "--duration-log.disable", "true"]
+                "--duration-log.disable", "true", "--lateral-resolution", "0.1"]
 
     def _start(self):
         try:
@@ -225,6 +226,7 @@ class SumoWorld:
         except self.lib.TraCIException as e:
             raise SumoError(f"SUMO refused the scene: {e}") from None
         self._init_lanes(veh)
+        self._rears = self._lane_rears(self.lib.vehicle.getAllSubscriptionResults())
 
     def _subscribe(self, vid: str):
         c = self.lib.constants
@@ -415,6 +417,10 @@ class SumoWorld:
             h = math.radians(90.0 - d[c.VAR_ANGLE])
             x, y = fx - 0.5 * length * math.cos(h), fy - 0.5 * length * math.sin(h)
             rows.append((vid, x, y, h, d[c.VAR_SPEED], d[c.VAR_ACCELERATION]))
+        fx, fy = res[EGO_ID][c.VAR_POSITION]
+        h = math.radians(90.0 - res[EGO_ID][c.VAR_ANGLE])
+        half = 0.5 * float(self.params.ego.length)
+        ego_sumo = (fx - half * math.cos(h), fy - half * math.sin(h), h)
         overflow = max(0, len(rows) - n)
         if overflow and pose is not None:
             ex, ey = float(pose[0]), float(pose[1])
@@ -425,7 +431,7 @@ class SumoWorld:
             heading=np.zeros(n, np.float32), speed=np.zeros(n, np.float32),
             accel=np.zeros(n, np.float32), desired_speed=np.zeros(n, np.float32),
             valid=np.zeros(n, bool), held=np.zeros(n, bool), sumo_reacts=np.zeros(n, bool),
-            overflow=overflow)
+            overflow=overflow, ego=ego_sumo)
         for k, (vid, x, y, h, v, a) in enumerate(rows):
             car = self.cars_now[vid]
             out.route[k], out.x[k], out.y[k], out.heading[k] = car.rid, x, y, h
