@@ -80,3 +80,46 @@ def test_a_checkpoint_under_both_runs_on_its_own_scenario(ckpts):
     assert policy_scenarios(str(ckpts / "gs.ckpt"), "both") == ["go_straight"]
     assert policy_scenarios("rule", "both") == ["left_turn", "go_straight"]
     assert policy_scenarios(str(ckpts / "gs.ckpt"), "left-turn") == ["left_turn"]
+
+
+def test_sumo_backend_without_the_extra_names_the_install(refused, monkeypatch):
+    import hybridhrl.sumo
+
+    monkeypatch.setattr(hybridhrl.sumo, "available", lambda: False)
+    refused(["evaluate", "--backend", "sumo", "--scenario", "left-turn"],
+            "pip install 'hybridhrl[sumo]'")
+
+
+def test_sumo_options_are_checked(refused):
+    refused(["evaluate", "--backend", "vtd"], "unknown backend 'vtd'")
+    refused(["evaluate", "--backend", "sumo", "--sumo-model", "wiedemann"],
+            "unknown SUMO model 'wiedemann'")
+    refused(["evaluate", "--sumo-model", "idm"], "--sumo-model needs --backend sumo")
+
+
+def test_a_sumo_failure_is_one_line_and_leaves_nothing_running(monkeypatch, tmp_path, capsys):
+    """netconvert failing: one line naming it, exit 2, SUMO closed, its files removed."""
+    pytest.importorskip("libsumo")
+    import tempfile
+
+    from hybridhrl.sumo import network
+    from hybridhrl.sumo.world import SumoWorld
+
+    from .conftest import one_error_line, tree_of
+
+    tool = tmp_path / "netconvert"
+    tool.write_text("#!/bin/sh\necho 'Error: the network is broken' >&2\nexit 1\n")
+    tool.chmod(0o755)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.setenv("HYBRIDHRL_JAX_CACHE", "0")
+    monkeypatch.setattr(network, "sumo_binary", lambda name: str(tool))
+    monkeypatch.setattr(tempfile, "tempdir", str(work))  # SUMO's files would show here
+    code = cli.main(["evaluate", "--backend", "sumo", "--scenario", "left-turn",
+                     "--episodes", "1"])
+    line = one_error_line(capsys)
+    assert code == 2
+    assert "netconvert failed" in line and "the network is broken" in line
+    assert tree_of(work) == set()
+    assert not SumoWorld._open
