@@ -27,10 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from hybridhrl.sim.layout import (
-    LEFT_TURN,
     NUM_ARMS,
     NUM_ROUTES,
-    ROUTES_PER_ARM,
     Layout,
     jax_tree_take,
     pose_on_route,
@@ -210,14 +208,3 @@ def write_signal_program(net: Path, p: SignalParams, path: Path) -> Path:
         ET.SubElement(tl, "phase", duration=f"{duration:g}", state=st)
     _write(path, root)
     return path
-
-
-def lane_polyline(lane_shapes: dict[str, list], e: RouteEdges, internal: list[str]) -> np.ndarray:
-    """(P, 2) centre line of route `e` in SUMO: in-lane, internal lanes, out-lane."""
-    ids = [f"{e.entry}_{e.entry_lane}", *internal, f"{e.exit}_{e.exit_lane}"]
-    pts = [np.asarray(lane_shapes[i], float) for i in ids]
-    return np.concatenate(pts, axis=0)
-
-
-def is_left_turn(rid: int) -> bool:
-    return rid % ROUTES_PER_ARM == LEFT_TURN
