@@ -27,7 +27,8 @@ from hybridhrl.sumo import network as net  # noqa: E402
 from hybridhrl.sumo.rollout import evaluate_sumo  # noqa: E402
 from hybridhrl.sumo.world import SumoWorld  # noqa: E402
 
-NO_TRAFFIC = {"density": 0.0, "entry_gap_min": 1e5, "entry_gap_mean": 1e5}
+# No car in the scene and none entering (each lane's first car waits for `min_spacing`).
+NO_TRAFFIC = {"density": 0.0, "min_spacing": 1e5, "entry_gap_min": 1e5, "entry_gap_mean": 1e5}
 # One policy object per scenario for the whole module: SUMO steps compile once per policy.
 RULE = {s: load_policy("rule", s) for s in ("left_turn", "go_straight")}
 LETTER = {0: "G", 1: "y", 2: "r"}  # our GREEN, YELLOW, RED as SUMO's state letters

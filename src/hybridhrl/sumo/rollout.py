@@ -79,8 +79,8 @@ def sumo_vehicles(layout, params, cars, ego):
         recycle=zeros, entry_gap=ones * params.traffic.entry_gap_min,
         driver=constant_drivers(n, params.traffic.idm), ego_leader=zeros)
     pose = EgoPose(x=ego.x, y=ego.y, heading=ego.heading, speed=ego.speed)
-    gap_e, _ = ego_as_leader(layout, veh, pose, params.ego.length, params.ego.width,
-                             jnp.full(n, -LATERAL_MARGIN), jnp.inf)
+    gap_e, _, _, _ = ego_as_leader(layout, veh, pose, params.ego.length, params.ego.width,
+                                   jnp.full(n, -LATERAL_MARGIN), jnp.inf)
     gap_v, _ = leader_gaps(layout, veh)
     intrudes = (gap_e < idm.FREE_GAP) & (gap_e < gap_v)
     reacts = cars["valid"] & ~cars["held"] & (cars["sumo_reacts"] | intrudes)

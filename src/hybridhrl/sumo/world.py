@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybridhrl.sim.idm import FREE_GAP
 from hybridhrl.sim.layout import (
     LEFT_TURN,
     RIGHT_TURN,
@@ -346,7 +347,8 @@ class SumoWorld:
         """Add a car at each recycling lane whose last car is its entry gap ahead."""
         length = float(self.params.scene.vehicle_length)
         for lane in self.entry_lanes:
-            rear = rear_by_lane.get(lane, math.inf)
+            # An empty lane is FREE_GAP clear, as in `sim.traffic.reenter`.
+            rear = rear_by_lane.get(lane, FREE_GAP)
             if rear - length < self.gap_next[lane]:
                 continue
             rid = self._draw_route(lane)
