@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import pytest
 
@@ -33,9 +34,20 @@ MISTAKES = [
     (["--out", "{blocker}"], "is a file"),
     (["--out", "{other}"], "preset = 'paper', not 'quick'"),
     (["--out", "{foreign}"], "not empty"),
+    (["--backend", "cluster"], "invalid choice: 'cluster'"),
+    (["--address", "127.0.0.1:6379"], "--address needs --backend ray"),
+    (["--backend", "ray", "--address", "head-node"], "must be HOST:PORT"),
+    (["--backend", "ray", "--address", "127.0.0.1:1"], "is unreachable"),
+    (["--backend", "ray", "--address", "127.0.0.1:1", "--out", "{other}"],
+     "preset = 'paper', not 'quick'"),
 ]
 
 
 @pytest.mark.parametrize("argv, words", MISTAKES, ids=[" ".join(a) for a, _ in MISTAKES])
 def test_mistakes_are_refused_in_one_line(argv, words, refused, folders):
     refused(["reproduce", *expand(argv, **folders)], words)
+
+
+def test_the_ray_backend_without_ray_names_the_extra(refused, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed
+    refused(["reproduce", "--backend", "ray"], "pip install 'hybridhrl[ray]'")

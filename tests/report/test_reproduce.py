@@ -3,6 +3,8 @@ folder of another preset or world is refused."""
 
 from __future__ import annotations
 
+import csv
+import functools
 import json
 
 import pytest
@@ -10,6 +12,7 @@ import pytest
 from hybridhrl.commands import reproduce as command
 from hybridhrl.report import plan as plan_mod
 from hybridhrl.report import reproduce as rep
+from hybridhrl.report.backend import ray_backend
 
 TINY = {"seeds": 1, "episodes": 4, "scenarios": ("go_straight",),
         "methods": ("rule", "hybrid3")}
@@ -66,7 +69,8 @@ def test_a_second_call_trains_nothing_and_an_interrupted_plan_resumes(done, monk
     assert ran == []
     (out / "runs/go_straight/rule/eval.json").rename(out / "rule.bak")  # as if killed there
     try:
-        with pytest.raises(FileNotFoundError):  # the stub wrote nothing to report from
+        with pytest.raises(ValueError, match="left no finished results"):  # the stub wrote
+            # nothing: refused before any report is made from it
             rep.reproduce("smoke", out, **TINY)
         assert ran == ["rule"]
     finally:
@@ -84,3 +88,31 @@ def test_a_folder_of_another_preset_or_world_is_refused(done, tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
     with pytest.raises(ValueError, match="not empty"):
         rep.check_folder(tmp_path, rep.manifest("smoke", 1, 4))
+
+
+def _results(folder, run):
+    """What a run leaves, less its wall-clock: the metrics per seed, the policy's bytes and
+    the training curves."""
+    if not run.trains:
+        return rep.per_seed_metrics(folder, run)
+    with open(folder / "curves.csv", newline="") as f:
+        curves = [{k: v for k, v in row.items() if k != "wall_s"} for row in csv.DictReader(f)]
+    return (rep.per_seed_metrics(folder, run), (folder / "policy.ckpt").read_bytes(), curves)
+
+
+def test_on_a_local_ray_instance_the_runs_give_the_local_results(done, tmp_path):
+    out, _, _ = done
+    plan = plan_mod.make_plan("smoke", TINY["seeds"], TINY["scenarios"], TINY["methods"])
+    work = functools.partial(rep.execute, episodes=TINY["episodes"])
+    finished = []
+
+    def fail(run, folder):
+        raise ValueError(f"no {run.method} today")
+
+    with ray_backend(num_cpus=2) as on_ray:
+        on_ray([(r, tmp_path / r.folder) for r in plan], work, finished.append)
+        with pytest.raises(ValueError, match="no rule today"):  # a task's error, as raised
+            on_ray([(plan[0], tmp_path / "failing")], fail, finished.append)
+    assert sorted(r.method for r in finished) == ["hybrid3", "rule"]
+    for r in plan:
+        assert _results(tmp_path / r.folder, r) == _results(out / r.folder, r), r.method

@@ -1,16 +1,21 @@
 """`hybridhrl reproduce`: the paper's tables and figures in one folder.
 
     hybridhrl reproduce [--preset smoke|quick|paper] [--seeds N] [--out DIR] [--episodes N]
+                        [--backend local|ray] [--address HOST:PORT]
 
 Trains what is missing of the plan (rule, 2-layer, 3-layer, flat DDQN, the 2-layer agent
 without heuristic exploration and with Algorithm 2's other reading, on both scenarios),
 evaluates every run on the test cases and writes DIR/report.md with Tables I and II (95 %
 bootstrap intervals over seeds, the paper's rows beside ours), sample efficiency, the figures
 and episode GIFs. Rerun the same command to continue an interrupted
-reproduction; finished runs are reused.
+reproduction; finished runs are reused. With `--backend ray` each run to do is one Ray task
+(one CPU) on a local Ray instance, or on the cluster at `--address` (hybridhrl installed on
+every node, DIR on a filesystem they share); the results are the same as the local backend's.
 """
 
 from __future__ import annotations
+
+import contextlib
 
 from hybridhrl.commands import (
     EPISODES_MAX,
@@ -32,13 +37,22 @@ def add_arguments(parser):
                         help="reproduction folder (default: reproduce-PRESET)")
     parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
                         help="test cases per evaluation (default: 500, the paper's)")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="where the runs execute: one after another in this process, or "
+                             "one Ray task each (needs hybridhrl[ray]; default: local)")
+    parser.add_argument("--address", default=None, metavar="HOST:PORT",
+                        help="with --backend ray: the cluster's head node (default: start a "
+                             "local Ray instance on this machine's CPUs)")
 
 
 def run(args) -> int:
     from hybridhrl.evaluate.seeds import NUM_TEST_CASES
+    from hybridhrl.report.backend import local, ray_backend
     from hybridhrl.report.plan import make_plan
     from hybridhrl.report.reproduce import check_folder, manifest, reproduce
 
+    if args.address is not None and args.backend != "ray":
+        raise UserError("--address needs --backend ray")
     out = check_output_dir(args.out or f"reproduce-{args.preset}", what="--out folder")
     episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
     plan = make_plan(args.preset, args.seeds)
@@ -46,12 +60,15 @@ def run(args) -> int:
         check_folder(out, manifest(args.preset, plan[0].seeds, episodes))
     except ValueError as err:
         raise UserError(str(err)) from None
-    with progress(len(plan), f"reproduce {args.preset}", unit="run") as bar:
+    # Connect (a refused --address is reported here) before anything is written.
+    runner = (ray_backend(args.address) if args.backend == "ray"
+              else contextlib.nullcontext(local))
+    with runner as backend, progress(len(plan), f"reproduce {args.preset}", unit="run") as bar:
         def told(run, trained):
             bar.set_postfix_str(f"{run.scenario}/{run.method} {'done' if trained else 'reused'}")
             bar.update(1)
 
         report = reproduce(args.preset, out, seeds=args.seeds, episodes=episodes,
-                           progress=told)
+                           progress=told, backend=backend)
     print(f"wrote {report}")
     return 0

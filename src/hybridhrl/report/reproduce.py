@@ -8,12 +8,14 @@
 Finished runs are reused and an unfinished training resumes from its `state.ckpt`, so an
 interrupted reproduction continues where it stopped and a second call over a finished folder
 trains nothing. A folder written for another preset, seed count, number of cases, world or
-version is refused (ValueError), never overwritten.
+version is refused (ValueError), never overwritten. The runs to do are handed to a backend
+(report.backend: this process, or one Ray task each); the figures and report.md are made here.
 """
 
 from __future__ import annotations
 
 import datetime
+import functools
 import json
 import subprocess
 import time
@@ -33,6 +35,7 @@ from hybridhrl.evaluate.seeds import NUM_TEST_CASES, train_seed
 from hybridhrl.evaluate.sweep import density_params
 from hybridhrl.evaluate.tables import COLUMNS
 from hybridhrl.report import figures
+from hybridhrl.report.backend import Backend, local
 from hybridhrl.report.efficiency import FRACTION, efficiency_cells
 from hybridhrl.report.plan import (
     LABELS,
@@ -324,10 +327,12 @@ def write_report(out: Path, plan, info: dict) -> Path:
 
 def reproduce(preset: str, out, *, seeds: int | None = None, episodes: int = NUM_TEST_CASES,
               scenarios=SCENARIOS, methods=None,
-              progress: Callable[[PlannedRun, bool], object] | None = None) -> Path:
+              progress: Callable[[PlannedRun, bool], object] | None = None,
+              backend: Backend = local) -> Path:
     """Run (or reuse) every run of the plan into `out`, then write the report; returns the
     report's path. `progress(run, trained)` is told after each run (trained: False when the
-    run was reused)."""
+    run was reused). The runs to do go to `backend` (report.backend: `local`, or the one
+    `ray_backend` yields); the figures and the report are made here."""
     plan = make_plan(preset, seeds, scenarios, **({} if methods is None else
                                                   {"methods": methods}))
     out = Path(out)
@@ -336,13 +341,22 @@ def reproduce(preset: str, out, *, seeds: int | None = None, episodes: int = NUM
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / MANIFEST, wanted)
     t0 = time.perf_counter()
+    told = progress or (lambda run, trained: None)
+    jobs = []
     for run in plan:
-        folder = out / run.folder
-        done = run_done(folder, run)
-        if not done:
-            execute(run, folder, episodes)
-        if progress is not None:
-            progress(run, not done)
+        if run_done(out / run.folder, run):
+            told(run, False)
+        else:
+            jobs.append((run, out / run.folder))
+
+    def finished(run):
+        if not run_done(out / run.folder, run):
+            raise ValueError(f"{run.scenario}/{run.method} ran but left no finished results in "
+                             f"{str(out / run.folder)!r} (on a Ray cluster, every node must "
+                             "see the --out folder at the same path)")
+        told(run, True)
+
+    backend(jobs, functools.partial(execute, episodes=episodes), finished)
     info = {
         "preset": preset, "seeds": plan[0].seeds, "episodes": episodes, "commit": _commit(),
         "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),

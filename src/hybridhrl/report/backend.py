@@ -1,0 +1,120 @@
+"""Where the runs of a reproduction execute: one after another in this process, or as Ray tasks.
+
+A backend is a callable `backend(jobs, work, told)`: it calls `work(run, folder)` for every
+`(run, folder)` of `jobs` and `told(run)` as each one finishes (in the order they finish).
+`work` writes everything a run produces into its folder and must be deterministic for a run
+(training is, for a seed), so every backend leaves the same files.
+
+`local` is the loop. `ray_backend(address)` (a context manager; Ray is the optional extra
+`hybridhrl[ray]`) connects to the cluster at `address`, or starts a local Ray instance when it is
+None, and yields a backend that submits each job as one Ray task of `RUN_CPUS` CPU and tells of
+each as it finishes (`ray.wait`). On a cluster every node must import the same hybridhrl (install
+it on the nodes) and see the reproduction folder at the same path (a shared filesystem).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import socket
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+
+RAY_HINT = "pip install 'hybridhrl[ray]'"
+RUN_CPUS = 1  # CPUs a Ray task of one run reserves (its seeds train side by side, vmapped)
+CONNECT_TIMEOUT_S = 3.0  # [s] how long a cluster address may take to accept a connection
+
+Backend = Callable[[Sequence[tuple], Callable, Callable], None]
+
+
+def local(jobs, work, told) -> None:
+    """Run the jobs one after another in this process."""
+    for run, folder in jobs:
+        work(run, folder)
+        told(run)
+
+
+def host_port(address: str) -> tuple[str, int]:
+    """('host', port) of a Ray address 'host:port' or 'ray://host:port'; ValueError else."""
+    rest = address.removeprefix("ray://")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"--address {address!r} must be HOST:PORT or ray://HOST:PORT "
+                         "(e.g. 10.0.0.1:6379, the head node's GCS address)")
+    return host.strip("[]"), int(port)
+
+
+def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """ValueError unless something accepts a TCP connection at `address` within `timeout_s`
+    (Ray itself retries a dead address for minutes before it gives up)."""
+    host, port = host_port(address)
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as err:
+        reason = err.strerror or type(err).__name__.replace("Error", " error")
+        raise ValueError(f"--address {address!r} is unreachable ({reason}): start the cluster "
+                         "(`ray start --head` on its head node) or correct the address") from None
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise ImportError(f"--backend ray needs Ray: {RAY_HINT}") from None
+    return ray
+
+
+@contextlib.contextmanager
+def ray_backend(address: str | None = None, num_cpus: int | None = None) -> Iterator[Backend]:
+    """Connect to the Ray cluster at `address` (or start a local instance of `num_cpus` CPUs,
+    default all) and yield a backend running each job as a Ray task; a Ray this call started
+    is shut down on exit. A Ray already initialised in this process is used as it is."""
+    ray = _import_ray()
+    started = not ray.is_initialized()
+    if started:
+        if address is not None:
+            check_reachable(address)
+        try:
+            with warnings.catch_warnings():
+                # Ray starts its processes with fork+exec, which JAX's fork warning cannot tell
+                # from a bare fork; nothing of JAX runs in the child.
+                warnings.filterwarnings("ignore", "os.fork", RuntimeWarning)
+                ray.init(address=address or "local", num_cpus=None if address else num_cpus,
+                         include_dashboard=False, logging_level=logging.WARNING)
+        except (ConnectionError, RuntimeError) as err:
+            first = (str(err).strip().splitlines() or [type(err).__name__])[0]
+            where = f"connect to --address {address!r}" if address else "start a local instance"
+            raise ValueError(f"Ray could not {where} ({first})") from None
+    try:
+        yield lambda jobs, work, told: _run_on_ray(ray, jobs, work, told)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _call(work, run, folder) -> None:
+    """The Ray task of one job (a module-level function: workers import it by name)."""
+    work(run, folder)
+
+
+def _run_on_ray(ray, jobs, work, told) -> None:
+    """Submit every job at once; tell of each as it finishes; cancel the rest on an error or
+    an interrupt (their `state.ckpt` lets the next call resume them)."""
+    task = ray.remote(num_cpus=RUN_CPUS)(_call)
+    # A worker's working folder is not ours: give it absolute paths.
+    pending = {task.remote(work, run, Path(folder).absolute()): run for run, folder in jobs}
+    try:
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                try:
+                    ray.get(ref)
+                except ray.exceptions.RayTaskError as err:  # the task's own exception
+                    cause = getattr(err, "cause", None)
+                    raise (cause if isinstance(cause, Exception) else err) from err
+                told(pending.pop(ref))
+    finally:
+        for ref in pending:
+            ray.cancel(ref)
