@@ -8,11 +8,12 @@ import functools
 import json
 
 import pytest
+import ray
 
 from hybridhrl.commands import reproduce as command
 from hybridhrl.report import plan as plan_mod
 from hybridhrl.report import reproduce as rep
-from hybridhrl.report.backend import ray_backend
+from hybridhrl.report.backend import check_workers, ray_backend
 
 TINY = {"seeds": 1, "episodes": 4, "scenarios": ("go_straight",),
         "methods": ("rule", "hybrid3")}
@@ -109,10 +110,12 @@ def test_on_a_local_ray_instance_the_runs_give_the_local_results(done, tmp_path)
     def fail(run, folder):
         raise ValueError(f"no {run.method} today")
 
-    with ray_backend(num_cpus=2) as on_ray:
+    with ray_backend(num_cpus=2) as on_ray:  # its workers were checked to run our source
         on_ray([(r, tmp_path / r.folder) for r in plan], work, finished.append)
         with pytest.raises(ValueError, match="no rule today"):  # a task's error, as raised
             on_ray([(plan[0], tmp_path / "failing")], fail, finished.append)
+        with pytest.raises(ValueError, match="1 of 1 Ray node.* run another hybridhrl"):
+            check_workers(ray, expected="the digest of another version")
     assert sorted(r.method for r in finished) == ["hybrid3", "rule"]
     for r in plan:
         assert _results(tmp_path / r.folder, r) == _results(out / r.folder, r), r.method

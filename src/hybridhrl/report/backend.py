@@ -9,21 +9,27 @@ A backend is a callable `backend(jobs, work, told)`: it calls `work(run, folder)
 `hybridhrl[ray]`) connects to the cluster at `address`, or starts a local Ray instance when it is
 None, and yields a backend that submits each job as one Ray task of `RUN_CPUS` CPU and tells of
 each as it finishes (`ray.wait`). On a cluster every node must import the same hybridhrl (install
-it on the nodes) and see the reproduction folder at the same path (a shared filesystem).
+it on the nodes: `check_workers` compares each node's source with ours before any job) and see
+the reproduction folder at the same path (a shared filesystem).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import logging
+import re
 import socket
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
+import hybridhrl
+
 RAY_HINT = "pip install 'hybridhrl[ray]'"
 RUN_CPUS = 1  # CPUs a Ray task of one run reserves (its seeds train side by side, vmapped)
 CONNECT_TIMEOUT_S = 3.0  # [s] how long a cluster address may take to accept a connection
+WORKER_TIMEOUT_S = 120.0  # [s] how long the workers may take to start and report their source
 
 Backend = Callable[[Sequence[tuple], Callable, Callable], None]
 
@@ -81,17 +87,57 @@ def ray_backend(address: str | None = None, num_cpus: int | None = None) -> Iter
                 # Ray starts its processes with fork+exec, which JAX's fork warning cannot tell
                 # from a bare fork; nothing of JAX runs in the child.
                 warnings.filterwarnings("ignore", "os.fork", RuntimeWarning)
-                ray.init(address=address or "local", num_cpus=None if address else num_cpus,
-                         include_dashboard=False, logging_level=logging.WARNING)
+                ray.init(**({"address": address} if address else
+                            {"address": "local", "num_cpus": num_cpus,
+                             "include_dashboard": False}), logging_level=logging.WARNING)
         except (ConnectionError, RuntimeError) as err:
-            first = (str(err).strip().splitlines() or [type(err).__name__])[0]
             where = f"connect to --address {address!r}" if address else "start a local instance"
-            raise ValueError(f"Ray could not {where} ({first})") from None
+            raise ValueError(f"Ray could not {where} ({_first_line(err)})") from None
     try:
+        check_workers(ray)
         yield lambda jobs, work, told: _run_on_ray(ray, jobs, work, told)
     finally:
         if started:
             ray.shutdown()
+
+
+def source_digest() -> str:
+    """sha256 of this hybridhrl's source (every .py and .json file of the package)."""
+    root = Path(hybridhrl.__file__).parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*")):
+        if path.suffix in (".py", ".json") and "__pycache__" not in path.parts:
+            digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+def check_workers(ray, expected: str | None = None, timeout_s: float = WORKER_TIMEOUT_S) -> None:
+    """ValueError unless a worker on every node of the cluster runs the source `expected`
+    (default: this process's): the same code gives the same results."""
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    expected = source_digest() if expected is None else expected
+    probe = ray.remote(num_cpus=0)(source_digest)
+    nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive")]
+    refs = [probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n, soft=False))
+            .remote() for n in nodes]
+    try:
+        digests = ray.get(refs, timeout=timeout_s)
+    except ray.exceptions.RayError as err:  # a node cannot import it, or never answered
+        raise ValueError(f"the Ray workers cannot run this hybridhrl ({_first_line(err)}): install "
+                         f"hybridhrl {hybridhrl.__version__} on every node") from None
+    others = [n for n, d in zip(nodes, digests, strict=True) if d != expected]
+    if others:
+        raise ValueError(f"{len(others)} of {len(nodes)} Ray node(s) run another hybridhrl "
+                         "than this one (its source differs): install this one on every node")
+
+
+def _first_line(err: BaseException, limit: int = 160) -> str:
+    """The first line of a (Ray) error, or of the task error it wraps, without colour codes."""
+    err = getattr(err, "cause", None) or err
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(err)).strip()
+    line = text.splitlines()[0] if text else type(err).__name__
+    return line if len(line) <= limit else line[:limit - 3] + "..."
 
 
 def _call(work, run, folder) -> None:
