@@ -100,21 +100,24 @@ def leader_gaps(layout: Layout, veh: Vehicles):
     r = jax_tree_take(layout.routes, veh.route)
     e = veh.s - r.len_entry - r.len_mid
     half = 0.5 * veh.length
-    # Pairwise (i, j): i follower (rows), j candidate leader (columns). Along the shared
-    # entry the arc lengths compare directly, in a shared exit lane the exit coordinates.
-    col, row = (lambda a: a[None, :]), (lambda a: a[:, None])
-    same_route = row(veh.route) == col(veh.route)
-    same_entry = (row(r.entry_lane) == col(r.entry_lane)) & col(e <= veh.length)
-    same_exit = (row(r.exit_lane) == col(r.exit_lane)) & col(e >= -veh.length)
+    # Pairwise (j, i): j candidate leader (rows), i follower (columns), reduced over the rows:
+    # under vmap the pairs are (batch, j, i) and the reduction runs over a middle axis, which
+    # XLA:CPU vectorizes across the followers (a reduction over the minor axis of 12 is a
+    # slow horizontal one). Along the shared entry the arc lengths compare directly, in a
+    # shared exit lane the exit coordinates.
+    lead, foll = (lambda a: a[:, None]), (lambda a: a[None, :])
+    same_route = foll(veh.route) == lead(veh.route)
+    same_entry = (foll(r.entry_lane) == lead(r.entry_lane)) & lead(e <= veh.length)
+    same_exit = (foll(r.exit_lane) == lead(r.exit_lane)) & lead(e >= -veh.length)
     along = same_route | same_entry
-    ahead = jnp.where(along, col(veh.s) > row(veh.s), col(e) > row(e))  # never i itself
-    gap = jnp.where(along, col(veh.s - half) - row(veh.s + half),
-                    col(e - half) - row(e + half))
-    candidate = (along | same_exit) & ahead & col(veh.valid)
+    ahead = jnp.where(along, lead(veh.s) > foll(veh.s), lead(e) > foll(e))  # never i itself
+    gap = jnp.where(along, lead(veh.s - half) - foll(veh.s + half),
+                    lead(e - half) - foll(e + half))
+    candidate = (along | same_exit) & ahead & lead(veh.valid)
     gap = jnp.where(candidate, gap, idm.FREE_GAP)
-    best = jnp.min(gap, axis=1)
+    best = jnp.min(gap, axis=0)
     # The nearest leader's speed, without an argmin (a slow pair reduction on CPU).
-    lead_speed = jnp.min(jnp.where(gap == row(best), col(veh.speed), jnp.inf), axis=1)
+    lead_speed = jnp.min(jnp.where(gap == foll(best), lead(veh.speed), jnp.inf), axis=0)
     lead_speed = jnp.where(best < idm.FREE_GAP, lead_speed, veh.speed)
     return best, lead_speed
 
