@@ -2,9 +2,15 @@
 
 One env step = 0.1 s of simulated time, observation and events included, auto-reset on.
 
-    python benchmarks/sim_throughput.py                 # table, both scenarios, B = 1, 256, 4096
+    python benchmarks/sim_throughput.py                 # table, both scenarios, B = 1 ... 65536
     python benchmarks/sim_throughput.py --json          # one JSON object per line
     python benchmarks/sim_throughput.py --batch 4096 --steps 200
+    python benchmarks/sim_throughput.py --one-thread    # CPU time per step, XLA on one thread
+    python benchmarks/sim_throughput.py --devices 2     # the batch split over two host devices
+
+Each row has the wall-clock steps/s, the CPU time of the process per batched step, the state
+bytes per scene, the peak resident memory so far and the load average. `--one-thread` and
+`--devices` set XLA_FLAGS before JAX starts (they are refused when XLA_FLAGS is already set).
 
 When highway-env is installed, the same run measures its `intersection-v0` (one env, a Python
 loop, as it is meant to be used) and prints the ratio.
@@ -14,10 +20,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 
-# The measurement itself lives in the package, shared with `hybridhrl bench` and the demo.
-from hybridhrl.evaluate.throughput import make_rollout, measure  # noqa: F401  (re-exported for scripts)
+ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+BATCHES = [1, 256, 4096, 65536]
+
+
+def default_steps(batch: int) -> int:
+    """Steps per timed run: about a million env steps, between 20 and 1000."""
+    return max(20, min(1000, (1 << 20) // batch))
 
 
 def measure_highway_env(steps: int = 300) -> dict | None:
@@ -43,25 +56,50 @@ def measure_highway_env(steps: int = 300) -> dict | None:
             "steps_per_s": steps / dt, "sim_seconds_per_s": steps / freq / dt}
 
 
+def xla_flags(one_thread: bool, devices: int) -> str | None:
+    """The XLA_FLAGS the options ask for, or None for JAX's defaults."""
+    flags = [ONE_THREAD] if one_thread else []
+    if devices > 1:
+        flags.append(f"--xla_force_host_platform_device_count={devices}")
+    return " ".join(flags) or None
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--scenario", choices=["left_turn", "go_straight", "both"], default="both")
-    ap.add_argument("--batch", type=int, nargs="+", default=[1, 256, 4096])
-    ap.add_argument("--steps", type=int, default=200, help="steps per timed run")
+    ap.add_argument("--batch", type=int, nargs="+", default=BATCHES)
+    ap.add_argument("--steps", type=int, default=None,
+                    help="steps per timed run (default: about 2^20 / batch, 20 to 1000)")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs, the fastest counts")
+    ap.add_argument("--devices", type=int, default=1,
+                    help="split the batch over this many (host) devices")
+    ap.add_argument("--one-thread", action="store_true",
+                    help="XLA on one thread: the CPU time per step that load changes least")
     ap.add_argument("--json", action="store_true", help="print one JSON object per line")
     args = ap.parse_args(argv)
+    flags = xla_flags(args.one_thread, args.devices)
+    if flags:
+        if os.environ.get("XLA_FLAGS"):
+            sys.exit("sim_throughput.py: error: --one-thread/--devices set XLA_FLAGS; unset it")
+        os.environ["XLA_FLAGS"] = flags  # read when JAX starts its backend, below
+    # The measurement lives in the package, shared with `hybridhrl bench` and the demo.
+    from hybridhrl.evaluate.throughput import measure
+
     scenarios = ["left_turn", "go_straight"] if args.scenario == "both" else [args.scenario]
     rows = []
     for sc in scenarios:
         for b in args.batch:
-            steps = args.steps if b > 1 else max(args.steps, 1000)
-            row = measure(sc, b, steps)
+            row = measure(sc, b, args.steps or default_steps(b), args.repeats, args.devices)
+            row["xla_flags"] = flags or ""
             rows.append(row)
             if args.json:
                 print(json.dumps(row), flush=True)
             else:
-                print(f"{sc:12s} batch {b:5d}: {row['steps_per_s']:14,.0f} steps/s "
-                      f"(compile {row['compile_s']:.1f} s)", flush=True)
+                print(f"{sc:12s} batch {b:6d}: {row['steps_per_s']:12,.0f} steps/s, "
+                      f"{row['cpu_ms_per_step']:8.2f} ms CPU per step, "
+                      f"{row['state_bytes_per_scene']} B state per scene, peak "
+                      f"{row['peak_rss_mib']:,.0f} MiB (compile {row['compile_s']:.1f} s, "
+                      f"load {row['load_avg']:.1f})", flush=True)
     hw = measure_highway_env()
     if hw is not None:
         best = max(r["steps_per_s"] for r in rows)
