@@ -6,11 +6,10 @@ One env step = 0.1 s of simulated time, observation and events included, auto-re
     python benchmarks/sim_throughput.py --json          # one JSON object per line
     python benchmarks/sim_throughput.py --batch 4096 --steps 200
     python benchmarks/sim_throughput.py --one-thread    # CPU time per step, XLA on one thread
-    python benchmarks/sim_throughput.py --devices 2     # the batch split over two host devices
 
 Each row has the wall-clock steps/s, the CPU time of the process per batched step, the state
-bytes per scene, the peak resident memory so far and the load average. `--one-thread` and
-`--devices` set XLA_FLAGS before JAX starts (they are refused when XLA_FLAGS is already set).
+bytes per scene, the peak resident memory so far and the load average. `--one-thread` sets
+XLA_FLAGS before JAX starts (refused when XLA_FLAGS is already set).
 
 When highway-env is installed, the same run measures its `intersection-v0` (one env, a Python
 loop, as it is meant to be used) and prints the ratio.
@@ -56,14 +55,6 @@ def measure_highway_env(steps: int = 300) -> dict | None:
             "steps_per_s": steps / dt, "sim_seconds_per_s": steps / freq / dt}
 
 
-def xla_flags(one_thread: bool, devices: int) -> str | None:
-    """The XLA_FLAGS the options ask for, or None for JAX's defaults."""
-    flags = [ONE_THREAD] if one_thread else []
-    if devices > 1:
-        flags.append(f"--xla_force_host_platform_device_count={devices}")
-    return " ".join(flags) or None
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--scenario", choices=["left_turn", "go_straight", "both"], default="both")
@@ -71,16 +62,14 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=None,
                     help="steps per timed run (default: about 2^20 / batch, 20 to 1000)")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs, the fastest counts")
-    ap.add_argument("--devices", type=int, default=1,
-                    help="split the batch over this many (host) devices")
     ap.add_argument("--one-thread", action="store_true",
                     help="XLA on one thread: the CPU time per step that load changes least")
     ap.add_argument("--json", action="store_true", help="print one JSON object per line")
     args = ap.parse_args(argv)
-    flags = xla_flags(args.one_thread, args.devices)
+    flags = ONE_THREAD if args.one_thread else None
     if flags:
         if os.environ.get("XLA_FLAGS"):
-            sys.exit("sim_throughput.py: error: --one-thread/--devices set XLA_FLAGS; unset it")
+            sys.exit("sim_throughput.py: error: --one-thread sets XLA_FLAGS; unset it")
         os.environ["XLA_FLAGS"] = flags  # read when JAX starts its backend, below
     # The measurement lives in the package, shared with `hybridhrl bench` and the demo.
     from hybridhrl.evaluate.throughput import measure
@@ -89,7 +78,7 @@ def main(argv=None):
     rows = []
     for sc in scenarios:
         for b in args.batch:
-            row = measure(sc, b, args.steps or default_steps(b), args.repeats, args.devices)
+            row = measure(sc, b, args.steps or default_steps(b), args.repeats)
             row["xla_flags"] = flags or ""
             rows.append(row)
             if args.json:

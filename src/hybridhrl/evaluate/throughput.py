@@ -2,11 +2,6 @@
 
 One env step = 0.1 s of simulated time for one scene, observation and events included,
 auto-reset on. Used by `hybridhrl bench`, `hybridhrl demo` and benchmarks/sim_throughput.py.
-
-The batch can be split over several devices (`devices`): each runs its share of the scenes
-with its own random actions. On a CPU the host shows as several devices only when XLA is told
-so before JAX starts (`XLA_FLAGS=--xla_force_host_platform_device_count=2`); each device then
-runs its share on its own thread.
 """
 
 from __future__ import annotations
@@ -17,15 +12,15 @@ import resource
 import time
 
 import jax
-import numpy as np
 
 from hybridhrl.env import AutoReset, IntersectionEnv
 
 
-def _rollout_of(env, params, batch: int, steps: int):
-    """key -> scalar: `steps` random-action steps of `batch` scenes (`AutoReset.step_batch`
-    inside a `lax.scan`). The scalar (a sum of rewards and observations) keeps the work from
-    being optimized away."""
+def make_rollout(env, params, batch: int, steps: int):
+    """A jitted function key -> scalar that runs `steps` batched random-action steps.
+
+    The scalar (a sum of rewards and observations) keeps the work from being optimized away.
+    """
     auto = AutoReset(env)
     v_reset = jax.vmap(auto.reset, in_axes=(0, None))
 
@@ -45,36 +40,6 @@ def _rollout_of(env, params, batch: int, steps: int):
         (_, _, acc), _ = jax.lax.scan(body, (state, key_run, 0.0), None, length=steps)
         return acc
 
-    return run
-
-
-def make_rollout(env, params, batch: int, steps: int, devices: int = 1):
-    """A jitted function key -> scalar that runs `steps` batched random-action steps.
-
-    With `devices` > 1 the batch is split evenly over the first `devices` devices
-    (`jax.shard_map`); device i runs `batch / devices` scenes as the single-device rollout of
-    that batch does with the key `fold_in(key, i)`, and the scalars are summed.
-    """
-    if devices == 1:
-        return jax.jit(_rollout_of(env, params, batch, steps))
-    if devices < 1 or batch % devices or devices > jax.device_count():
-        raise ValueError(f"make_rollout: devices = {devices} must divide batch = {batch} and "
-                         f"be at most the {jax.device_count()} device(s) present")
-    from jax.sharding import Mesh, PartitionSpec
-
-    shard = _rollout_of(env, params, batch // devices, steps)
-
-    def per_device(keys):  # keys: (1, 2), this device's row
-        return shard(keys[0])[None]
-
-    mesh = Mesh(np.array(jax.devices()[:devices]), ("scenes",))
-    split = jax.shard_map(per_device, mesh=mesh, in_specs=PartitionSpec("scenes"),
-                          out_specs=PartitionSpec("scenes"), check_vma=False)
-
-    def run(key):
-        keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jax.numpy.arange(devices))
-        return split(keys).sum()
-
     return jax.jit(run)
 
 
@@ -90,12 +55,12 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def measure(scenario: str, batch: int, steps: int, repeats: int = 3, devices: int = 1) -> dict:
+def measure(scenario: str, batch: int, steps: int, repeats: int = 3) -> dict:
     """Best-of-`repeats` throughput of `scenario` at `batch` scenes for `steps` steps.
 
     Returns a dict with scenario, batch, steps, steps_per_s (wall clock), cpu_ms_per_step
     (CPU time of this process per batched step, all threads, in the fastest run), seconds,
-    compile_s, devices, backend, state_bytes_per_scene, peak_rss_mib (the process so far)
+    compile_s, backend, state_bytes_per_scene, peak_rss_mib (the process so far)
     and load_avg (the 1-minute load average before the timed runs).
     """
     if batch < 1 or steps < 1 or repeats < 1:
@@ -103,7 +68,7 @@ def measure(scenario: str, batch: int, steps: int, repeats: int = 3, devices: in
                          f"{steps}, {repeats}")
     env = IntersectionEnv(scenario)
     params = env.default_params
-    run = make_rollout(env, params, batch, steps, devices)
+    run = make_rollout(env, params, batch, steps)
     t0 = time.perf_counter()
     jax.block_until_ready(run(jax.random.PRNGKey(0)))
     compile_s = time.perf_counter() - t0
@@ -123,7 +88,6 @@ def measure(scenario: str, batch: int, steps: int, repeats: int = 3, devices: in
         "cpu_ms_per_step": 1e3 * cpu / steps,
         "seconds": best,
         "compile_s": compile_s,
-        "devices": devices,
         "backend": jax.default_backend(),
         "state_bytes_per_scene": state_bytes_per_scene(env, params),
         "peak_rss_mib": peak_rss_mib(),
