@@ -6,6 +6,9 @@ auto-reset on. Used by `hybridhrl bench`, `hybridhrl demo` and benchmarks/sim_th
 
 from __future__ import annotations
 
+import math
+import os
+import resource
 import time
 
 import jax
@@ -40,10 +43,25 @@ def make_rollout(env, params, batch: int, steps: int):
     return jax.jit(run)
 
 
+def state_bytes_per_scene(env, params) -> int:
+    """Bytes of one scene's `EnvState` (the memory a batch needs per scene, before the step's
+    temporaries)."""
+    _, state = jax.eval_shape(env.reset, jax.random.PRNGKey(0), params)
+    return sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree_util.tree_leaves(state))
+
+
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process so far [MiB] (Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def measure(scenario: str, batch: int, steps: int, repeats: int = 3) -> dict:
     """Best-of-`repeats` throughput of `scenario` at `batch` scenes for `steps` steps.
 
-    Returns a dict with scenario, batch, steps, steps_per_s, seconds, compile_s, backend.
+    Returns a dict with scenario, batch, steps, steps_per_s (wall clock), cpu_ms_per_step
+    (CPU time of this process per batched step, all threads, in the fastest run), seconds,
+    compile_s, backend, state_bytes_per_scene, peak_rss_mib (the process so far)
+    and load_avg (the 1-minute load average before the timed runs).
     """
     if batch < 1 or steps < 1 or repeats < 1:
         raise ValueError(f"measure: batch, steps and repeats must be >= 1; got {batch}, "
@@ -54,19 +72,26 @@ def measure(scenario: str, batch: int, steps: int, repeats: int = 3) -> dict:
     t0 = time.perf_counter()
     jax.block_until_ready(run(jax.random.PRNGKey(0)))
     compile_s = time.perf_counter() - t0
-    best = float("inf")
+    load = os.getloadavg()[0]
+    best, cpu = float("inf"), float("inf")
     for r in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         jax.block_until_ready(run(jax.random.PRNGKey(r + 1)))
-        best = min(best, time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+        if wall < best:
+            best, cpu = wall, time.process_time() - c0
     return {
         "scenario": env.config.scenario,
         "batch": batch,
         "steps": steps,
         "steps_per_s": batch * steps / best,
+        "cpu_ms_per_step": 1e3 * cpu / steps,
         "seconds": best,
         "compile_s": compile_s,
         "backend": jax.default_backend(),
+        "state_bytes_per_scene": state_bytes_per_scene(env, params),
+        "peak_rss_mib": peak_rss_mib(),
+        "load_avg": load,
     }
 
 
