@@ -138,8 +138,9 @@ def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoPose, ego_length, ego_w
       yield_depth: (N,) how far the ego's box must reach past the car's side into its path
         before the car treats it as a leader [m]; -LATERAL_MARGIN reacts with that margin
         before any overlap, a late yielder's depth is `DriverParams.late_yield_depth`.
-      clearance_time: an ego crossing the path (heading across it) that will have left it
-        this long before the car arrives at its current speed is no leader [s].
+      clearance_time: an ego crossing the path (heading across or against it, moving
+        sideways) that will have left it this long before the car reaches the exit point at
+        its current speed is no leader [s].
 
     Returns (gap, ego_speed_along, leaves_in, exit_gap) of shape (N,): gap = FREE_GAP where the
     ego does not block; leaves_in [s] is when a crossing ego will have left the path (inf for
