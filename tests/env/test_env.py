@@ -199,6 +199,35 @@ def test_truncation_at_max_steps_and_stuck_timeout(env):
     assert (True, True, True) in flags and not bool(truncated)
 
 
+@pytest.mark.parametrize("counts_as_collision", [False, True])
+def test_forced_brake_is_a_collision_only_in_a_training_world_that_says_so(counts_as_collision):
+    """`finish`: a car braking harder than hard_brake is a forced brake; with
+    forced_brake_is_collision it also ends the episode as a collision (and voids a success in
+    the same step), without it the episode goes on and the outcome is untouched."""
+    from types import SimpleNamespace
+
+    from hybridhrl.env.events import finish
+
+    params = replace_params(IntersectionEnv("left_turn").default_params,
+                            forced_brake_is_collision=counts_as_collision)
+    f, t = jnp.bool_(False), jnp.bool_(True)
+    z = jnp.float32(0.0)
+    raw = StepInfo(collision=f, off_road=f, success=t, timeout=f, stuck=f, jerk_long=z,
+                   jerk_lat=z, lane_deviation=z, min_ttc=z, speed=z, accel=z, steer=z,
+                   forced_brake=f, induced_decel=z)
+    state = SimpleNamespace(step=jnp.int32(10), wait_time=z)
+    for decel, forced in [(params.hard_brake - 0.5, False), (params.hard_brake + 0.5, True)]:
+        info, terminated, truncated = finish(raw.replace(success=f), state, jnp.float32(decel),
+                                             params)
+        assert bool(info.forced_brake) == forced
+        ends = forced and counts_as_collision
+        assert bool(info.collision) == ends and bool(terminated) == ends
+        assert not bool(truncated)
+        info, terminated, _ = finish(raw, state, jnp.float32(decel), params)  # success step
+        assert bool(terminated)
+        assert bool(info.success) == (not ends) and bool(info.collision) == ends
+
+
 # ---------------------------------------------------------------- auto-reset
 def test_auto_reset_starts_a_new_episode():
     env = IntersectionEnv("left_turn")

@@ -120,3 +120,24 @@ def test_removed_options_load_when_inert_and_are_refused_otherwise():
     for name, value in (("target_tau", 0.5), ("commit_rule", True), ("policy_ema", 0.1)):
         with pytest.raises(ValueError, match=f"TrainConfig.{name} = .* was removed"):
             from_dict({**old, name: value})
+
+
+def test_a_boolean_world_field_takes_true_or_false_only():
+    c = TrainConfig(env_overrides={"forced_brake_is_collision": True})
+    assert c.env_params().forced_brake_is_collision is True
+    for bad in (1, 0.0, "yes"):
+        with pytest.raises(ValueError, match=r"forced_brake_is_collision.*must be true or false"):
+            TrainConfig(env_overrides={"forced_brake_is_collision": bad})
+    with pytest.raises(ValueError, match="density"):
+        TrainConfig(env_overrides={"density": True})
+
+
+def test_validation_world_counts_forced_brakes_apart_and_uses_the_default_reward():
+    from hybridhrl.train.loop import eval_params_of
+
+    c = TrainConfig(env_overrides={"forced_brake_is_collision": True, "density": 12.0,
+                                   "lane_deviation_penalty": 1.0})
+    ev = eval_params_of(c, c.env_params())
+    assert ev.forced_brake_is_collision is False
+    assert float(ev.scene.density) == 12.0  # the training world's traffic is kept
+    assert ev.reward == TrainConfig().env_params().reward

@@ -151,7 +151,7 @@ def test_select_best_keeps_validation_best_and_survives_resume(tmp_path, tiny):
     with open(tmp_path / "a" / "curves.csv") as f:
         rows = list(csv.DictReader(f))
     for s, ch in enumerate(full["selected_chunks"]):
-        scores = [float(r["test_success"]) + 1e-4 * float(r["test_return"]) for r in rows
+        scores = [float(r["test_safe_success"]) + 1e-4 * float(r["test_return"]) for r in rows
                   if int(r["seed"]) == s]
         assert ch == int(np.argmax(scores))
     pol_a, head = load_policy_checkpoint(tmp_path / "a" / "policy.ckpt", seed=0)

@@ -58,19 +58,21 @@ def finish(info: StepInfo, state, induced_decel, params):
       state: the new `EnvState` (its `step` and `wait_time` decide the timeouts).
       induced_decel: hardest braking of a car that reacted to the ego in the step [m/s^2],
         >= 0; harder than `params.hard_brake` is a forced brake (a success that forced
-        someone into a hard stop is not a safe success).
+        someone into a hard stop is not a safe success); with
+        `params.forced_brake_is_collision` (a training world) it is also a collision.
 
     Returns (info, terminated, truncated): terminated is collision, off-road, success or
     being stuck; truncated is reaching `params.max_steps` otherwise.
     """
-    collision = info.collision
+    forced_brake = induced_decel > params.hard_brake
+    collision = info.collision | (forced_brake & params.forced_brake_is_collision)
     off_road = info.off_road & ~collision
     success = info.success & ~collision & ~off_road
     stuck = (state.wait_time >= params.stuck_limit) & ~collision & ~off_road & ~success
     time_up = (state.step >= params.max_steps) & ~collision & ~off_road & ~success & ~stuck
     info = info.replace(collision=collision, off_road=off_road, success=success,
                         timeout=stuck | time_up, stuck=stuck,
-                        forced_brake=induced_decel > params.hard_brake,
+                        forced_brake=forced_brake,
                         induced_decel=induced_decel)
     return info, collision | off_road | success | stuck, time_up
 

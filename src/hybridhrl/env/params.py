@@ -85,6 +85,9 @@ class EnvParams(eqx.Module):
     goal_distance: float = 10.0  # success this far past the intersection box [m]
     goal_heading_tol: float = 0.5  # |heading error| allowed at the goal [rad]
     hard_brake: float = 4.0  # a car reacting to the ego braking harder is a forced brake [m/s^2]
+    # Training only: a forced brake counts as a collision (ends the episode, outcome and
+    # hybrid-reward credit of a collision). Evaluation keeps it false and reports the two apart.
+    forced_brake_is_collision: bool = False
     ego: EgoParams = EgoParams()
     traffic: TrafficParams = TrafficParams()
     signal: SignalParams = SignalParams()

@@ -185,9 +185,13 @@ class TrainConfig:
       eval_seed: PRNG seed of the held-out cases of the periodic evaluation.
       checkpoint_every: chunks between checkpoints (0: only at the end).
       select_best: the final policy of each seed is the one with the best held-out
-        (validation, `eval_seed`, disjoint from the test cases) success over the periodic
+        (validation, `eval_seed`, disjoint from the test cases) safe success (no forced hard
+        brake; ties broken by the return) over the periodic
         evaluations, instead of the last one (needs eval_every > 0).
-      env_overrides: flat EnvParams overrides, e.g. {"density": 30}.
+      env_overrides: flat EnvParams overrides of the training world, e.g. {"density": 30} or
+        {"forced_brake_is_collision": true}; the periodic validation keeps them but with the
+        default reward and forced brakes counted apart, the test evaluation uses the
+        scenario's defaults.
       observation: 'paper' (the paper's 24 features), 'conflict' (adds each target's and the
         ego's distance to where their paths meet) or 'conflict_time' (adds to 'conflict' each
         target's time to reach that point; hybridhrl.env.observation).
@@ -280,6 +284,10 @@ class TrainConfig:
             group, field = names[key], key.split(".")[-1]
             where = {"": params, "idm": params.traffic.idm}.get(group) or getattr(params, group)
             owner = f"TrainConfig.env_overrides[{key!r}]"
+            if isinstance(getattr(type(where), field, None), bool):
+                if not isinstance(value, bool):
+                    raise ValueError(f"{owner} = {value!r} must be true or false")
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not np.isfinite(value):
                 raise ValueError(f"{owner} = {value!r} must be one finite number")

@@ -83,9 +83,9 @@ def validation(program: TrainProgram, nets) -> list[dict]:
 
 
 def validation_score(metrics: dict) -> float:
-    """Model-selection score on the validation cases: success rate, ties broken by the mean
-    return."""
-    return float(metrics["success"]) + 1e-4 * float(metrics["return"])
+    """Model-selection score on the validation cases: the safe-success rate (a success that
+    forced no hard brake: what success means on a road), ties broken by the mean return."""
+    return float(metrics["safe_success"]) + 1e-4 * float(metrics["return"])
 
 
 # ---------------------------------------------------------------------------- model selection

@@ -147,9 +147,11 @@ def agent_spec(config: TrainConfig) -> AgentSpec:
 
 
 def eval_params_of(config: TrainConfig, env_params: EnvParams) -> EnvParams:
-    """Evaluation world: the training params with the default reward weights (reward
-    overrides shape training only, so evaluation rewards compare with the rule's)."""
-    return dataclasses.replace(env_params, reward=default_params(config.scenario).reward)
+    """Evaluation world: the training params with the default reward weights and forced
+    brakes counted apart from collisions (both shape training only, so evaluation metrics and
+    rewards compare with the rule's)."""
+    return dataclasses.replace(env_params, reward=default_params(config.scenario).reward,
+                               forced_brake_is_collision=False)
 
 
 def _select(tree_a, tree_b, pred):
