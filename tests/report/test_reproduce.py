@@ -14,6 +14,7 @@ from hybridhrl.commands import reproduce as command
 from hybridhrl.report import plan as plan_mod
 from hybridhrl.report import reproduce as rep
 from hybridhrl.report.backend import check_workers, ray_backend
+from hybridhrl.report.transfer import slug
 
 TINY = {"seeds": 1, "episodes": 4, "scenarios": ("go_straight",),
         "methods": ("rule", "hybrid3")}
@@ -56,6 +57,21 @@ def test_a_tiny_reproduction_writes_its_tables_figures_and_manifest(done):
         assert (out / fig).stat().st_size > 1000, fig
         assert f"]({fig})" in text
     assert "## Sample efficiency" in text
+    from hybridhrl import sumo
+
+    if sumo.available():  # the transfer section: both policies in SUMO, failures rendered
+        assert "## Transfer to SUMO" in text and "| go straight | rule | SUMO krauss |" in text
+        docs = [json.loads(p.read_text()) for p in sorted((out / "sumo").glob("*.json"))]
+        assert len(docs) == 2
+        for doc in docs:
+            rec = doc["records"]
+            failed = [i for i, (o, f) in enumerate(zip(rec["outcome"], rec["forced_brake"],
+                                                       strict=True)) if o != "success" or f]
+            label = doc["policy"]
+            shown = sorted(out.glob(f"sumo_go-straight_{slug(label)}_case*.gif"))
+            assert len(shown) == min(plan_mod.SUMO_FAILURES, len(failed)), label
+            for gif in shown:
+                assert gif.stat().st_size > 1000 and f"]({gif.name})" in text
     manifest = json.loads((out / rep.MANIFEST).read_text())
     assert manifest["preset"] == "smoke" and manifest["episodes"] == 4
     assert (out / "runs/go_straight/rule/eval.json").is_file()
@@ -66,6 +82,12 @@ def test_a_second_call_trains_nothing_and_an_interrupted_plan_resumes(done, monk
     out, _, _ = done
     ran = []
     monkeypatch.setattr(rep, "execute", lambda run, folder, episodes: ran.append(run.method))
+    from hybridhrl.sumo import rollout as sumo_rollout
+
+    def no_sumo(*args, **kwargs):
+        raise AssertionError("a finished folder ran SUMO again")
+
+    monkeypatch.setattr(sumo_rollout, "evaluate_sumo", no_sumo)
     rep.reproduce("smoke", out, **TINY)
     assert ran == []
     (out / "runs/go_straight/rule/eval.json").rename(out / "rule.bak")  # as if killed there

@@ -149,15 +149,35 @@ def _blocked_own_lane_case(params, episodes=40):
     raise AssertionError("no test case with the ego behind the blocker")
 
 
-def test_scripted_collision_in_sumo_is_a_collision():
+def test_scripted_collision_in_sumo_is_a_collision(tmp_path):
     """Full throttle into the go-straight blocker: our box test calls it a collision, and SUMO
-    reports it too, with nobody teleported."""
+    reports it too, with nobody teleported. The same case alone (`cases`) traces the same
+    episode, and its rendering has a frame per step with the ego drawn where it was."""
+    from PIL import Image
+
+    from hybridhrl.env import render
+    from hybridhrl.sumo.render import render_trace, trace_frames
+
     params = default_params("go_straight")
     i = _blocked_own_lane_case(params)
     doc = evaluate_sumo("go_straight", FULL_THROTTLE, episodes=i + 1, params=params)
     assert doc["records"]["outcome"][i] == "collision"
     assert doc["sumo"]["collisions_reported"] >= 1
     assert doc["sumo"]["teleports"] == 0
+    alone = evaluate_sumo("go_straight", FULL_THROTTLE, cases=(i,), trace_cases=(i,),
+                          params=params)
+    assert alone["episodes"] == 1
+    assert alone["records"]["outcome"] == ["collision"]
+    assert alone["records"]["steps"] == [doc["records"]["steps"][i]]
+    trace = alone["traces"][i]
+    frames = trace_frames("go_straight", params, trace, outcome="collision")
+    assert len(frames) == len(trace.ego) == doc["records"]["steps"][i] + 1
+    x, y = trace.ego[-1][:2]
+    col, row = render.DEFAULT_VIEW.to_pixels(float(x), float(y))
+    assert tuple(frames[-1][int(round(row)), int(round(col))]) == render.EGO
+    gif = render_trace("go_straight", params, trace, tmp_path / "crash.gif")
+    with Image.open(gif) as im:
+        assert im.n_frames == len(frames)
 
 
 def test_sumo_runs_are_deterministic_and_traffic_reacts_to_the_ego():

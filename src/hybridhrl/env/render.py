@@ -220,15 +220,60 @@ def render_frame(env, state, params, *, caption: str | None = None,
     Returns:
       RGB image, shape (view.height, view.width, 3), dtype uint8.
     """
-    _require_pillow()
     view = view or DEFAULT_VIEW
     if jnp.ndim(state.step) != 0:
         raise ValueError(f"render_frame draws one scene; got a batch of shape "
                          f"{jnp.shape(state.step)} (index it first)")
     s = jax.device_get(_scene_arrays(env, state, params))
+    targets = [int(i) for i, p in zip(s["targets"], s["present"], strict=True) if p]
+    valid = np.asarray(s["valid"])
+    car = lambda i, fill, label=None: SceneCar(  # noqa: E731
+        float(s["vx"][i]), float(s["vy"][i]), float(s["vh"][i]), float(s["vlen"][i]),
+        float(s["vwid"][i]), fill, label)
+    cars = [car(i, HELD if s["held"][i] else CAR) for i in np.flatnonzero(valid)
+            if i not in targets]
+    cars += [car(i, TARGET, str(rank + 1)) for rank, i in enumerate(targets) if valid[i]]
+    ex, ey, eh, ev = (float(v) for v in s["ego"])
+    name = env.config.scenario.replace("_", " ")
+    header = (f"{name}  |  step {int(s['step'])}  |  t {float(s['time']):.1f} s  |  "
+              f"ego {ev:.1f} m/s")
+    return draw_scene(params, float(s["stop_line"]), s["signals"], cars, (ex, ey, eh),
+                      header=header, caption=caption, view=view)
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneCar:
+    """A background car to draw: pose [m, m, rad], size [m], fill colour, optional label."""
+
+    x: float
+    y: float
+    heading: float
+    length: float
+    width: float
+    fill: tuple = CAR
+    label: str | None = None  # drawn beside the car (the target role numbers)
+
+
+def draw_scene(params, stop_line: float, signals, cars: Sequence[SceneCar], ego, *,
+               header: str, caption: str | None = None, view: View | None = None) -> np.ndarray:
+    """Draw a scene given as poses (what `render_frame` draws from a state, and what a SUMO
+    trace holds).
+
+    Args:
+      params: the `EnvParams` (lane width, arm length, ego size).
+      stop_line: distance of the stop lines from the centre [m].
+      signals: (4,) signal state of each arm (`hybridhrl.sim.signal`).
+      cars: drawn in order, then the ego on top, then the cars' labels.
+      ego: (x, y, heading) of the ego [m, m, rad].
+      header, caption: text at the top and (optional) at the bottom.
+
+    Returns:
+      RGB image, shape (view.height, view.width, 3), dtype uint8.
+    """
+    _require_pillow()
+    view = view or DEFAULT_VIEW
     lane_width = float(np.asarray(params.lane_width))
     arm_length = float(np.asarray(params.arm_length))
-    stop_line = float(s["stop_line"])
     bg = _background(lane_width, arm_length, stop_line, view)
     img = Image.fromarray(bg.copy())
     draw = ImageDraw.Draw(img, "RGBA")
@@ -237,7 +282,7 @@ def render_frame(env, state, params, *, caption: str | None = None,
     # Signal lamps beside the kerb at each stop line (south arm: x = H + 1.5, y = -stop_line).
     h = 2.0 * lane_width
     for arm in range(4):
-        colour = SIGNAL_COLOURS.get(int(s["signals"][arm]), SIGNAL_RED)
+        colour = SIGNAL_COLOURS.get(int(signals[arm]), SIGNAL_RED)
         (lx, ly), = _rot([[h + 1.6, -stop_line]], arm)
         col, row = view.to_pixels(lx, ly)
         r = max(2.0, LAMP_RADIUS * ppm)
@@ -246,32 +291,22 @@ def render_frame(env, state, params, *, caption: str | None = None,
         bar = _rot(_thin_rect(0.2, -stop_line, h - 0.2, -stop_line, 0.5 * STOP_LINE_WIDTH), arm)
         _polygon(draw, view, bar, colour + (150,))
 
-    targets = [int(i) for i, p in zip(s["targets"], s["present"], strict=True) if p]
-    valid = np.asarray(s["valid"])
-    for i in np.flatnonzero(valid):
-        if i in targets:
-            continue
-        _draw_car(draw, view, float(s["vx"][i]), float(s["vy"][i]), float(s["vh"][i]),
-                  float(s["vlen"][i]), float(s["vwid"][i]), HELD if s["held"][i] else CAR)
-    shown = [(rank, i) for rank, i in enumerate(targets) if valid[i]]
-    for _, i in shown:
-        _draw_car(draw, view, float(s["vx"][i]), float(s["vy"][i]), float(s["vh"][i]),
-                  float(s["vlen"][i]), float(s["vwid"][i]), TARGET)
-    ex, ey, eh, ev = (float(v) for v in s["ego"])
+    for c in cars:
+        _draw_car(draw, view, c.x, c.y, c.heading, c.length, c.width, c.fill)
+    ex, ey, eh = (float(v) for v in ego)
     _draw_car(draw, view, ex, ey, eh, float(np.asarray(params.ego.length)),
               float(np.asarray(params.ego.width)), EGO)
-    # Role numbers last, so that no car covers them.
+    # Labels last, so that no car covers them.
     font_small = _font(max(11, round(3.0 * ppm)))
-    for rank, i in shown:
-        col, row = view.to_pixels(float(s["vx"][i]), float(s["vy"][i]))
-        draw.text((col + 1.4 * ppm, row), str(rank + 1), fill=TARGET, font=font_small,
+    for c in cars:
+        if c.label is None:
+            continue
+        col, row = view.to_pixels(c.x, c.y)
+        draw.text((col + 1.4 * ppm, row), c.label, fill=c.fill, font=font_small,
                   anchor="lm", stroke_width=2, stroke_fill=OUTLINE)
 
     # Text overlay.
     font = _font(max(10, round(view.height / 40)))
-    name = env.config.scenario.replace("_", " ")
-    header = (f"{name}  |  step {int(s['step'])}  |  t {float(s['time']):.1f} s  |  "
-              f"ego {ev:.1f} m/s")
     _label(draw, (6, 6), header, font, anchor="la")
     if caption:
         _label(draw, (6, view.height - 6), caption, font, anchor="ld")

@@ -52,6 +52,7 @@ def records_dict(rec) -> dict:
         "return": np.round(np.asarray(rec.ret), 4).tolist(),
         "option_share": np.round(np.asarray(rec.proactive_steps) / np.maximum(steps, 1),
                                  4).tolist(),
+        "forced_brake": np.asarray(rec.forced_brake).astype(bool).tolist(),
     }
 
 

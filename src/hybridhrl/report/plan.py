@@ -19,6 +19,9 @@ METHODS = ("rule", "hybrid2", "hybrid3", "ddqn", "hybrid2-noheur", "hybrid2-text
 VARIANTS = {"hybrid2-text": ("hybrid2", {"exploration": {"reading": "paper_text"}})}
 PRESETS = ("smoke", "quick", "paper")
 DEFAULT_SEEDS = {"smoke": 2, "quick": 5, "paper": 10}
+# Test cases of the SUMO transfer section (at most --episodes): SUMO runs about 4 cases/s.
+SUMO_CASES = {"smoke": 20, "quick": 100, "paper": 200}
+SUMO_FAILURES = 2  # SUMO failures rendered per policy in the transfer section
 MIN_REPORTED_SEEDS = 5  # below this, the report says its intervals are indicative only
 
 # How the report names a method (and the paper's row it stands beside, per scenario).

@@ -41,6 +41,8 @@ from hybridhrl.report.plan import (
     LABELS,
     MIN_REPORTED_SEEDS,
     SCENARIOS,
+    SUMO_CASES,
+    SUMO_FAILURES,
     PlannedRun,
     headline_method,
     make_plan,
@@ -259,6 +261,40 @@ def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[
     return made
 
 
+def transfer_policies(plan, runs_dir: Path) -> dict:
+    """(scenario, label) -> policy source of the transfer section: the rule and the headline
+    learned method of each scenario (its seed 0)."""
+    runs = {(r.scenario, r.method): r for r in plan}
+    out = {}
+    for scenario in SCENARIOS:
+        best = headline_method(scenario, {m for (sc, m) in runs if sc == scenario})
+        for method in ("rule", best):
+            if method is not None and (scenario, method) in runs:
+                out[(scenario, LABELS[method] + ("" if method == "rule" else ", seed 0"))] = (
+                    "rule" if method == "rule" else str(runs_dir / runs[(scenario,
+                                                                        method)].folder))
+    return out
+
+
+def transfer_section(transfer) -> list[str]:
+    """Markdown of the SUMO transfer section (`transfer`: None when SUMO is not installed,
+    else {cases, model, rows})."""
+    from hybridhrl.report.transfer import transfer_table
+
+    lines = ["## Transfer to SUMO", ""]
+    if transfer is None:
+        return lines + ["SUMO is not installed (`pip install 'hybridhrl[sumo]'`): no transfer "
+                        "table.", ""]
+    lines += [f"The same policies on the first {transfer['cases']} test cases in our world and "
+              f"in SUMO's traffic ({transfer['model']}; `hybridhrl.sumo`, docs/sumo.md): the "
+              "initial scene is ours, then SUMO drives every car but the ego.", ""]
+    lines += transfer_table(transfer["rows"], transfer["model"]) + [""]
+    for r in transfer["rows"]:
+        for name, caption in r["failures"]:
+            lines += [f"![{caption}]({name})", "", f"*{caption}.*", ""]
+    return lines
+
+
 def efficiency_section(out: Path, plan) -> list[str]:
     """Markdown: episodes and wall-clock to first reach 90 % of the final held-out success,
     per learned run, and the paper's claim (HybridHRL faster than DDQN and the ablation)."""
@@ -313,6 +349,7 @@ def write_report(out: Path, plan, info: dict) -> Path:
         lines += [scenario_table(scenario, results), ""]
         lines += comparisons(scenario, results) + beats_baselines(scenario, results) + [""]
     lines += efficiency_section(out, plan) + [""]
+    lines += transfer_section(info.get("transfer"))
     for name, caption in info["figures"]:
         lines += [f"![{caption}]({name})", "", f"*{caption}.*", ""]
     lines += ["## Wall-clock", "", "| run | seeds | wall [s] |", "|---|---:|---:|"]
@@ -323,6 +360,20 @@ def write_report(out: Path, plan, info: dict) -> Path:
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines))
     return path
+
+
+def sumo_transfer(out: Path, plan, preset: str, episodes: int, model: str = "krauss"):
+    """The transfer section's data ({cases, model, rows}), or None without the sumo extra."""
+    from hybridhrl import sumo
+
+    if not sumo.available():
+        return None
+    from hybridhrl.report.transfer import transfer_rows
+
+    cases = min(episodes, SUMO_CASES[preset])
+    rows = transfer_rows(transfer_policies(plan, out), cases, model=model, cache=out / "sumo",
+                         failures=SUMO_FAILURES, figure_dir=out)
+    return {"cases": cases, "model": model, "rows": rows}
 
 
 def reproduce(preset: str, out, *, seeds: int | None = None, episodes: int = NUM_TEST_CASES,
@@ -363,6 +414,7 @@ def reproduce(preset: str, out, *, seeds: int | None = None, episodes: int = NUM
         "density": {s: float(default_params(s).scene.density) for s in scenarios},
         "flow": {s: measured_flow(s, episodes=min(200, episodes)) for s in scenarios},
         "figures": write_figures(out, plan, out, episodes),
-        "wall": time.perf_counter() - t0,
+        "transfer": sumo_transfer(out, plan, preset, episodes),
     }
+    info["wall"] = time.perf_counter() - t0
     return write_report(out, plan, info)

@@ -225,23 +225,27 @@ def stack_records(recs: list[EpisodeRecord]) -> EpisodeRecord:
 def evaluate_sumo(scenario: str, policy, *, policy_name: str | None = None,
                   episodes: int = NUM_TEST_CASES, seed: int = EVAL_SEED, params=None,
                   model: str = "krauss", slots: int = DEFAULT_SLOTS, progress=None,
-                  trace_cases=()) -> dict:
-    """Roll `policy` out in SUMO traffic on `episodes` test cases of `seed`: the result
-    document of `hybridhrl.evaluate.harness.evaluate_policy`, plus `backend`, `sumo_model`
-    and SUMO's own counts (`sumo`); with `trace_cases`, the `EpisodeTrace`s of those case
-    indices under the key `traces` (not JSON; pop it before writing)."""
+                  trace_cases=(), cases=None) -> dict:
+    """Roll `policy` out in SUMO traffic on `episodes` test cases of `seed` (or on the case
+    indices `cases`, e.g. one failure to trace again): the result document of
+    `hybridhrl.evaluate.harness.evaluate_policy`, plus `backend`, `sumo_model` and SUMO's own
+    counts (`sumo`); with `trace_cases`, the `EpisodeTrace`s of those case indices under the
+    key `traces` (not JSON; pop it before writing)."""
     from hybridhrl.env.params import default_params
 
     name = canonical_name(scenario)
     env = env_for(name, policy)
     params = default_params(name) if params is None else params
-    keys = case_keys(seed, episodes)
+    indices = list(range(episodes)) if cases is None else [int(i) for i in cases]
+    if not indices or min(indices) < 0:
+        raise ValueError(f"evaluate_sumo: cases = {cases!r} must be non-negative case indices")
+    keys = case_keys(seed, max(indices) + 1)
     stepper = stepper_for(env, policy)
     recs, traces = [], {}
     totals = {"collisions_reported": 0, "teleports": 0, "max_overflow": 0}
     t0 = time.perf_counter()
     with SumoWorld(params, model=model, slots=slots, scenario=name) as world:
-        for i in range(episodes):
+        for i in indices:
             rec, tr, (col, tele, over) = run_episode(
                 world, stepper, params, case_inputs(env, params, keys[i]),
                 trace=i in trace_cases)
@@ -255,7 +259,7 @@ def evaluate_sumo(scenario: str, policy, *, policy_name: str | None = None,
                 progress(1)
     wall = time.perf_counter() - t0
     doc = result_document(name, policy_name or getattr(policy, "name", type(policy).__name__),
-                          episodes, seed, stack_records(recs), params, wall)
+                          len(indices), seed, stack_records(recs), params, wall)
     doc["backend"] = "sumo"
     doc["sumo_model"] = model
     doc["sumo"] = totals
