@@ -36,6 +36,8 @@ MISTAKES = [
     (["--out", "{foreign}"], "not empty"),
     (["--backend", "cluster"], "invalid choice: 'cluster'"),
     (["--address", "127.0.0.1:6379"], "--address needs --backend ray"),
+    (["--backend", "ray", "--jobs", "2"], "--jobs is for --backend local"),
+    (["--jobs", "0"], "--jobs"),
     (["--backend", "ray", "--address", "head-node"], "must be HOST:PORT"),
     (["--backend", "ray", "--address", "127.0.0.1:1"], "is unreachable"),
     (["--backend", "ray", "--address", "127.0.0.1:1", "--out", "{other}"],

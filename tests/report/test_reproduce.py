@@ -13,7 +13,7 @@ import ray
 from hybridhrl.commands import reproduce as command
 from hybridhrl.report import plan as plan_mod
 from hybridhrl.report import reproduce as rep
-from hybridhrl.report.backend import check_workers, ray_backend
+from hybridhrl.report.backend import check_workers, processes, ray_backend
 from hybridhrl.report.transfer import slug
 
 TINY = {"seeds": 1, "episodes": 4, "scenarios": ("go_straight",),
@@ -141,3 +141,24 @@ def test_on_a_local_ray_instance_the_runs_give_the_local_results(done, tmp_path)
     assert sorted(r.method for r in finished) == ["hybrid3", "rule"]
     for r in plan:
         assert _results(tmp_path / r.folder, r) == _results(out / r.folder, r), r.method
+
+
+def test_two_local_processes_give_the_local_results(done, tmp_path):
+    """`processes(2)` (the default local backend on two CPUs) runs the plan's two runs at once
+    in spawned processes: the same files as one after another; a job's error is raised as
+    itself."""
+    out, _, _ = done
+    plan = plan_mod.make_plan("smoke", TINY["seeds"], TINY["scenarios"], TINY["methods"])
+    work = functools.partial(rep.execute, episodes=TINY["episodes"])
+    finished = []
+    processes(2)([(r, tmp_path / r.folder) for r in plan], work, finished.append)
+    assert sorted(r.method for r in finished) == ["hybrid3", "rule"]
+    for r in plan:
+        assert _results(tmp_path / r.folder, r) == _results(out / r.folder, r), r.method
+    (tmp_path / "a_file").write_text("not a folder")
+    with pytest.raises(OSError):  # the worker's own error
+        processes(2)([(plan[0], tmp_path / "a_file" / "x"), (plan[0], tmp_path / "a_file" / "y")],
+                     work, finished.append)
+    assert processes(1) is rep.local
+    with pytest.raises(ValueError, match="jobs = 0"):
+        processes(0)

@@ -1,14 +1,15 @@
 """`hybridhrl reproduce`: the paper's tables and figures in one folder.
 
     hybridhrl reproduce [--preset smoke|quick|paper] [--seeds N] [--out DIR] [--episodes N]
-                        [--backend local|ray] [--address HOST:PORT]
+                        [--jobs N] [--backend local|ray] [--address HOST:PORT]
 
 Trains what is missing of the plan (rule, 2-layer, 3-layer, flat DDQN, the 2-layer agent
 without heuristic exploration and with Algorithm 2's other reading, on both scenarios),
 evaluates every run on the test cases and writes DIR/report.md with Tables I and II (95 %
 bootstrap intervals over seeds, the paper's rows beside ours), sample efficiency, the figures
 and episode GIFs. Rerun the same command to continue an interrupted
-reproduction; finished runs are reused. With `--backend ray` each run to do is one Ray task
+reproduction; finished runs are reused. The local backend runs `--jobs` runs at once, each in
+its own process (default: one per CPU). With `--backend ray` each run to do is one Ray task
 (one CPU) on a local Ray instance, or on the cluster at `--address` (hybridhrl installed on
 every node, DIR on a filesystem they share); the results are the same as the local backend's.
 """
@@ -38,8 +39,11 @@ def add_arguments(parser):
     parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
                         help="test cases per evaluation (default: 500, the paper's)")
     parser.add_argument("--backend", choices=("local", "ray"), default="local",
-                        help="where the runs execute: one after another in this process, or "
-                             "one Ray task each (needs hybridhrl[ray]; default: local)")
+                        help="where the runs execute: on this machine, or one Ray task each "
+                             "(needs hybridhrl[ray]; default: local)")
+    parser.add_argument("--jobs", type=int_in(1, 256), default=None, metavar="N",
+                        help="with --backend local: runs at once, each in its own process "
+                             "(default: one per CPU; 1: one after another in this process)")
     parser.add_argument("--address", default=None, metavar="HOST:PORT",
                         help="with --backend ray: the cluster's head node (default: start a "
                              "local Ray instance on this machine's CPUs)")
@@ -47,12 +51,14 @@ def add_arguments(parser):
 
 def run(args) -> int:
     from hybridhrl.evaluate.seeds import NUM_TEST_CASES
-    from hybridhrl.report.backend import local, ray_backend
+    from hybridhrl.report.backend import default_jobs, processes, ray_backend
     from hybridhrl.report.plan import make_plan
     from hybridhrl.report.reproduce import check_folder, manifest, reproduce
 
     if args.address is not None and args.backend != "ray":
         raise UserError("--address needs --backend ray")
+    if args.jobs is not None and args.backend != "local":
+        raise UserError("--jobs is for --backend local (Ray gives each run one CPU)")
     out = check_output_dir(args.out or f"reproduce-{args.preset}", what="--out folder")
     episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
     plan = make_plan(args.preset, args.seeds)
@@ -62,7 +68,7 @@ def run(args) -> int:
         raise UserError(str(err)) from None
     # Connect (a refused --address is reported here) before anything is written.
     runner = (ray_backend(args.address) if args.backend == "ray"
-              else contextlib.nullcontext(local))
+              else contextlib.nullcontext(processes(args.jobs or default_jobs())))
     with runner as backend, progress(len(plan), f"reproduce {args.preset}", unit="run") as bar:
         def told(run, trained):
             bar.set_postfix_str(f"{run.scenario}/{run.method} {'done' if trained else 'reused'}")

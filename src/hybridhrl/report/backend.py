@@ -5,12 +5,14 @@ A backend is a callable `backend(jobs, work, told)`: it calls `work(run, folder)
 `work` writes everything a run produces into its folder and must be deterministic for a run
 (training is, for a seed), so every backend leaves the same files.
 
-`local` is the loop. `ray_backend(address)` (a context manager; Ray is the optional extra
-`hybridhrl[ray]`) connects to the cluster at `address`, or starts a local Ray instance when it is
-None, and yields a backend that submits each job as one Ray task of `RUN_CPUS` CPU and tells of
-each as it finishes (`ray.wait`). On a cluster every node must import the same hybridhrl (install
-it on the nodes: `check_workers` compares each node's source with ours before any job) and see
-the reproduction folder at the same path (a shared filesystem).
+`local` is the loop; `processes(n)` runs up to n jobs at once in spawned processes of this
+machine (the default of `hybridhrl reproduce`: one per CPU). `ray_backend(address)` (a context
+manager; Ray is the optional extra `hybridhrl[ray]`) connects to the cluster at `address`, or
+starts a local Ray instance when it is None, and yields a backend that submits each job as one
+Ray task of `RUN_CPUS` CPU and tells of each as it finishes (`ray.wait`). On a cluster every
+node must import the same hybridhrl (install it on the nodes: `check_workers` compares each
+node's source with ours before any job) and see the reproduction folder at the same path (a
+shared filesystem).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import logging
+import os
 import re
 import socket
 import warnings
@@ -39,6 +42,46 @@ def local(jobs, work, told) -> None:
     for run, folder in jobs:
         work(run, folder)
         told(run)
+
+
+def default_jobs() -> int:
+    """How many runs `processes` runs at once by default: one per CPU this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def processes(n: int) -> Backend:
+    """A backend that runs up to `n` jobs at once, each in its own (spawned) process; `n` = 1
+    is `local`. Tells of each job as it finishes; on an error or an interrupt the jobs not
+    started are dropped, the running ones finish (their state.ckpt lets the next call resume
+    any that stopped), and the first error is raised as itself."""
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ValueError(f"jobs = {n!r} must be an integer >= 1")
+    if n == 1:
+        return local
+
+    def backend(jobs, work, told) -> None:
+        if len(jobs) <= 1:
+            return local(jobs, work, told)
+        import concurrent.futures as cf
+        import multiprocessing
+
+        # spawn, not fork: a forked JAX runtime deadlocks.
+        ctx = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(max_workers=min(n, len(jobs)), mp_context=ctx) as pool:
+            pending = {pool.submit(_call, work, run, Path(folder).absolute()): run
+                       for run, folder in jobs}
+            try:
+                for future in cf.as_completed(pending):
+                    future.result()  # the job's own exception, re-raised here
+                    told(pending[future])
+            finally:
+                for future in pending:
+                    future.cancel()
+
+    return backend
 
 
 def host_port(address: str) -> tuple[str, int]:
@@ -141,7 +184,7 @@ def _first_line(err: BaseException, limit: int = 160) -> str:
 
 
 def _call(work, run, folder) -> None:
-    """The Ray task of one job (a module-level function: workers import it by name)."""
+    """One job in a worker process or Ray task (module-level: workers import it by name)."""
     work(run, folder)
 
 
