@@ -88,49 +88,50 @@ def sumo_vehicles(layout, params, cars, ego):
     return veh, (cars["x"], cars["y"], cars["heading"])
 
 
-def make_stepper(env, policy):
-    """The jitted step of a SUMO episode for `env` and `policy` (closed over: one compile per
-    policy, for any numeric `EnvParams` passed through `as_dynamic`).
+@eqx.filter_jit
+def sumo_step(env, policy, p, ego, packed, task, t, carry, k_run, first):
+    """The jitted step of a SUMO episode (`env` and the policy's structure are static: one
+    compile per policy structure, for any numeric `EnvParams` passed through `as_dynamic`;
+    pass `t` and `first` as arrays).
 
-    `step(params, ego, packed cars, task, t, carry, run key, first)`: the events and record
-    of reaching state `t` (the ego and SUMO's cars now; none on the `first` call, t = 0), then the
-    policy's action and our bicycle model's next ego. Returns (ego next, carry, host) with
-    `carry` = (policy state, option acting, EpisodeRecord, waiting time [s]) and `host` the
-    (6,) vector the host loop reads: the next ego's x, y, heading, speed, whether the episode
-    ended, the option chosen now.
+    The events and record of reaching state `t` (the ego and SUMO's packed cars now; none on
+    the `first` call, t = 0), then the policy's action and our bicycle model's next ego.
+    Returns (ego next, carry, host) with `carry` = (policy state, option acting,
+    EpisodeRecord, waiting time [s]) and `host` the (6,) vector the host loop reads: the next
+    ego's x, y, heading, speed, whether the episode ended, the option chosen now.
     """
-    def step(p, ego, packed, task, t, carry, k_run, first):
-        pstate, option, rec, wait_time = carry
-        cars = unpack_cars(packed)
-        k_act, _ = step_keys(k_run, t)
-        layout = layout_of(p)
-        wait_time = jnp.where(first, 0.0,
-                              wait_time + jnp.where(ego.speed < p.wait_speed, p.dt, 0.0))
-        veh, poses = sumo_vehicles(layout, p, cars, ego)
-        st = EnvState(ego=ego, vehicles=veh, task=task, step=t, wait_time=wait_time,
-                      ego_history=pose_history(ego, p.dt))
-        obs, info = env.observe(layout, st, p, poses)
-        info, term, trunc = events.finish(info, st, ego_induced_decel(veh), p)
-        ended = (term | trunc) & ~first
-        stepped = record_step(rec, info, default_reward(info, p.reward), option, ended, p)
-        rec = jax.tree_util.tree_map(lambda a, b: jnp.where(first, a, b), rec, stepped)
-        out, pstate = policy.act(k_act, pstate, obs, st, p)
-        ego_next = step_bicycle(ego, out.action[0], out.action[1], p.ego, p.dt)
-        host = jnp.stack([ego_next.x, ego_next.y, ego_next.heading, ego_next.speed,
-                          ended.astype(jnp.float32), out.option.astype(jnp.float32)])
-        return ego_next, (pstate, out.option, rec, wait_time), host
+    pstate, option, rec, wait_time = carry
+    cars = unpack_cars(packed)
+    k_act, _ = step_keys(k_run, t)
+    layout = layout_of(p)
+    wait_time = jnp.where(first, 0.0,
+                          wait_time + jnp.where(ego.speed < p.wait_speed, p.dt, 0.0))
+    veh, poses = sumo_vehicles(layout, p, cars, ego)
+    st = EnvState(ego=ego, vehicles=veh, task=task, step=t, wait_time=wait_time,
+                  ego_history=pose_history(ego, p.dt))
+    obs, info = env.observe(layout, st, p, poses)
+    info, term, trunc = events.finish(info, st, ego_induced_decel(veh), p)
+    ended = (term | trunc) & ~first
+    stepped = record_step(rec, info, default_reward(info, p.reward), option, ended, p)
+    rec = jax.tree_util.tree_map(lambda a, b: jnp.where(first, a, b), rec, stepped)
+    out, pstate = policy.act(k_act, pstate, obs, st, p)
+    ego_next = step_bicycle(ego, out.action[0], out.action[1], p.ego, p.dt)
+    host = jnp.stack([ego_next.x, ego_next.y, ego_next.heading, ego_next.speed,
+                      ended.astype(jnp.float32), out.option.astype(jnp.float32)])
+    return ego_next, (pstate, out.option, rec, wait_time), host
 
-    def init(p, ego, packed, task, k_init):
-        cars = unpack_cars(packed)
-        layout = layout_of(p)
-        veh, poses = sumo_vehicles(layout, p, cars, ego)
-        st = EnvState(ego=ego, vehicles=veh, task=task, step=jnp.int32(0),
-                      wait_time=jnp.float32(0.0), ego_history=pose_history(ego, p.dt))
-        obs, _ = env.observe(layout, st, p, poses)
-        return (policy.init(k_init, obs, st, p), jnp.int32(-1), start_record(task),
-                jnp.float32(0.0))
 
-    return jax.jit(init), jax.jit(step)
+@eqx.filter_jit
+def sumo_init(env, policy, p, ego, packed, task, k_init):
+    """The carry (`sumo_step`) at the start of a SUMO episode."""
+    cars = unpack_cars(packed)
+    layout = layout_of(p)
+    veh, poses = sumo_vehicles(layout, p, cars, ego)
+    st = EnvState(ego=ego, vehicles=veh, task=task, step=jnp.int32(0),
+                  wait_time=jnp.float32(0.0), ego_history=pose_history(ego, p.dt))
+    obs, _ = env.observe(layout, st, p, poses)
+    return (policy.init(k_init, obs, st, p), jnp.int32(-1), start_record(task),
+            jnp.float32(0.0))
 
 
 @dataclass
@@ -150,15 +151,14 @@ def _ego_row(ego) -> np.ndarray:
     return np.array([float(ego.x), float(ego.y), float(ego.heading), float(ego.speed)])
 
 
-def run_episode(world: SumoWorld, stepper, params, case, *, trace: bool = False):
+def run_episode(world: SumoWorld, env, policy, params, case, *, trace: bool = False):
     """One SUMO episode of a test case (`case_inputs`): (EpisodeRecord of one episode,
     EpisodeTrace or None, SUMO's counts (collisions, teleports, overflow))."""
-    init, step = stepper
     dyn = as_dynamic(params)
     (ego, veh, task), k_init, k_run, seed = case
     world.reset(ego, veh, task, int(seed))
     cars = world.cars(ego)
-    carry = init(dyn, ego, cars.pack(), task, k_init)
+    carry = sumo_init(env, policy, dyn, ego, cars.pack(), task, k_init)
     pose = _ego_row(ego)
     rows, opts, car_rows, sumo_rows = [], [], [], []
     overflow, collisions, teleports = cars.overflow, 0, 0
@@ -169,7 +169,8 @@ def run_episode(world: SumoWorld, stepper, params, case, *, trace: bool = False)
             teleports += world.lib.simulation.getStartingTeleportNumber()
             cars = world.cars(pose)
             overflow = max(overflow, cars.overflow)
-        ego_next, carry, host = step(dyn, ego, cars.pack(), task, t, carry, k_run, t == 0)
+        ego_next, carry, host = sumo_step(env, policy, dyn, ego, cars.pack(), task,
+                                          np.int32(t), carry, k_run, np.bool_(t == 0))
         host = np.asarray(host)
         if trace:
             rows.append(pose)
@@ -204,20 +205,6 @@ def case_inputs(env, params, key):
     return jax.tree_util.tree_map(np.asarray, (scenes, k_init, k_run, seed))
 
 
-_STEPPERS: dict = {}  # (env, id(policy)) -> (policy, stepper)
-
-
-def stepper_for(env, policy):
-    """`make_stepper`, compiled once per env and policy object."""
-    key = (env, id(policy))
-    hit = _STEPPERS.get(key)
-    if hit is None or hit[0] is not policy:
-        if len(_STEPPERS) >= 8:
-            _STEPPERS.pop(next(iter(_STEPPERS)))
-        hit = _STEPPERS[key] = (policy, make_stepper(env, policy))
-    return hit[1]
-
-
 def stack_records(recs: list[EpisodeRecord]) -> EpisodeRecord:
     return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *recs)
 
@@ -240,14 +227,13 @@ def evaluate_sumo(scenario: str, policy, *, policy_name: str | None = None,
     if not indices or min(indices) < 0:
         raise ValueError(f"evaluate_sumo: cases = {cases!r} must be non-negative case indices")
     keys = case_keys(seed, max(indices) + 1)
-    stepper = stepper_for(env, policy)
     recs, traces = [], {}
     totals = {"collisions_reported": 0, "teleports": 0, "max_overflow": 0}
     t0 = time.perf_counter()
     with SumoWorld(params, model=model, slots=slots, scenario=name) as world:
         for i in indices:
             rec, tr, (col, tele, over) = run_episode(
-                world, stepper, params, case_inputs(env, params, keys[i]),
+                world, env, policy, params, case_inputs(env, params, keys[i]),
                 trace=i in trace_cases)
             recs.append(rec)
             totals["collisions_reported"] += col
