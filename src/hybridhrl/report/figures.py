@@ -21,6 +21,18 @@ FIGURES = {
 }
 
 
+GIF_SIZE = 320  # [px] the report's animations (the whole box and ~25 m of each arm)
+
+
+def gif_view():
+    """The `hybridhrl.env.render.View` of the report's animations: the default view's extent
+    at GIF_SIZE x GIF_SIZE pixels."""
+    from hybridhrl.env.render import DEFAULT_VIEW, View
+
+    scale = DEFAULT_VIEW.pixels_per_metre * GIF_SIZE / 640
+    return View(pixels_per_metre=scale, width=GIF_SIZE, height=GIF_SIZE)
+
+
 def _pyplot():
     import matplotlib
 

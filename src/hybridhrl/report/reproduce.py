@@ -155,26 +155,15 @@ def episode_trace(scenario: str, policy_name: str, cases: int = EPISODE_FIGURE_C
     return trace
 
 
-GIF_SIZE = 320  # [px] the report's episode animations (the whole box and ~25 m of each arm)
-
-
 def episode_gif(scenario: str, policy_name: str, path: Path, case: int = 0) -> str:
     """Render test case `case` of `policy_name` to a GIF at `path`; returns the outcome."""
-    from hybridhrl.env.render import (
-        DEFAULT_VIEW,
-        View,
-        option_caption,
-        render_episode,
-        rollout_frames,
-    )
+    from hybridhrl.env.render import option_caption, render_episode, rollout_frames
 
     policy = load_policy(policy_name, scenario)
     env = env_for(scenario, policy)
     params = default_params(scenario)
-    scale = DEFAULT_VIEW.pixels_per_metre * GIF_SIZE / 640
-    view = View(pixels_per_metre=scale, width=GIF_SIZE, height=GIF_SIZE)
     frames, outcome = rollout_frames(env, params, case_keys(episodes=case + 1)[case], policy,
-                                     int(params.max_steps), view=view,
+                                     int(params.max_steps), view=figures.gif_view(),
                                      caption_fn=option_caption(scenario), return_outcome=True)
     render_episode(frames, path, fps=10)
     return outcome
@@ -201,15 +190,23 @@ def flow_points(scenario: str, policy_names: dict, episodes: int) -> dict:
     return out
 
 
-def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[str, str]]:
-    """The figures whose runs are in the plan; [(file name, caption)]."""
-    made = []
+def _plan_policies(plan, runs_dir: Path):
+    """(runs, source, best) of a plan: runs by (scenario, method); `source(scenario, method)`,
+    what `load_policy` takes for a method of the plan (rule or its run folder); the headline
+    learned method of each scenario (None when the plan has none)."""
     runs = {(r.scenario, r.method): r for r in plan}
 
-    def source(scenario, method):  # what load_policy takes for a method of the plan
+    def source(scenario, method):
         return "rule" if method == "rule" else str(runs_dir / runs[(scenario, method)].folder)
 
     best = {s: headline_method(s, {m for (sc, m) in runs if sc == s}) for s in SCENARIOS}
+    return runs, source, best
+
+
+def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[str, str]]:
+    """The figures whose runs are in the plan; [(file name, caption)]."""
+    made = []
+    runs, source, best = _plan_policies(plan, runs_dir)
     if ("left_turn", "rule") in runs:
         figures.velocity_figure(out / "fig_lt_rule_v.png", episode_trace("left_turn", "rule"),
                                 "Left turn, rule: speed and decisions")
@@ -264,15 +261,13 @@ def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[
 def transfer_policies(plan, runs_dir: Path) -> dict:
     """(scenario, label) -> policy source of the transfer section: the rule and the headline
     learned method of each scenario (its seed 0)."""
-    runs = {(r.scenario, r.method): r for r in plan}
+    runs, source, best = _plan_policies(plan, runs_dir)
     out = {}
     for scenario in SCENARIOS:
-        best = headline_method(scenario, {m for (sc, m) in runs if sc == scenario})
-        for method in ("rule", best):
+        for method in ("rule", best[scenario]):
             if method is not None and (scenario, method) in runs:
-                out[(scenario, LABELS[method] + ("" if method == "rule" else ", seed 0"))] = (
-                    "rule" if method == "rule" else str(runs_dir / runs[(scenario,
-                                                                        method)].folder))
+                label = LABELS[method] + ("" if method == "rule" else ", seed 0")
+                out[(scenario, label)] = source(scenario, method)
     return out
 
 

@@ -19,10 +19,10 @@ from hybridhrl._io import atomic_write_json
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.harness import evaluate_policy
 from hybridhrl.evaluate.policies import load_policy
+from hybridhrl.report.figures import gif_view
 
 KEYS = ("success", "collision", "off_road", "timeout", "forced_brake", "safe_success")
 HEADERS = ("success", "collision", "off-road", "timeout", "forced brake", "safe success")
-GIF_SIZE = 320  # [px] rendered failure cases
 
 
 def slug(text: str) -> str:
@@ -73,16 +73,13 @@ def _outcome(doc: dict, i: int) -> str:
 def render_failure(scenario: str, policy, case: int, path: Path, model: str,
                    outcome: str) -> Path:
     """Trace SUMO case `case` of `policy` again and render it as a GIF at `path`."""
-    from hybridhrl.env.render import DEFAULT_VIEW, View
     from hybridhrl.sumo.render import render_trace
     from hybridhrl.sumo.rollout import evaluate_sumo
 
     params = default_params(scenario)
     doc = evaluate_sumo(scenario, policy, cases=(case,), trace_cases=(case,), model=model)
-    scale = DEFAULT_VIEW.pixels_per_metre * GIF_SIZE / 640
-    view = View(pixels_per_metre=scale, width=GIF_SIZE, height=GIF_SIZE)
     return render_trace(scenario, params, doc["traces"][case], path, outcome=outcome,
-                        view=view)
+                        view=gif_view())
 
 
 def transfer_rows(policies: dict, episodes: int, *, model: str = "krauss",

@@ -186,8 +186,8 @@ class TrainConfig:
       checkpoint_every: chunks between checkpoints (0: only at the end).
       select_best: the final policy of each seed is the one with the best held-out
         (validation, `eval_seed`, disjoint from the test cases) safe success (no forced hard
-        brake; ties broken by the return) over the periodic
-        evaluations, instead of the last one (needs eval_every > 0).
+        brake; ties broken by the return) over the periodic evaluations, instead of the last
+        one (needs eval_every > 0).
       env_overrides: flat EnvParams overrides of the training world, e.g. {"density": 30} or
         {"forced_brake_is_collision": true}; the periodic validation keeps them but with the
         default reward and forced brakes counted apart, the test evaluation uses the
