@@ -104,3 +104,42 @@ def test_safe_speed_closed_form(v_ahead):
     lead = min(v_ahead, 30.0)
     acc = idm.idm_acceleration(jnp.asarray(v), 30.0, gap, jnp.asarray(v) - lead, p)
     assert np.all(np.asarray(acc)[room & (v > 0.0) & (v <= 30.0)] >= -b - 1e-3)
+
+
+def test_cah_matches_the_leader_speed_at_zero_gap():
+    """A leader at constant speed: a = -(v - v_l)^2 / (2 s), the constant deceleration that
+    reaches the leader's speed exactly as the gap closes; a slower follower needs nothing."""
+    gap, v, v_l = 10.0, 12.0, 8.0
+    a = float(idm.cah_acceleration(jnp.float32(gap), jnp.float32(v), jnp.float32(v_l), 0.0))
+    np.testing.assert_allclose(a, -16.0 / 20.0, rtol=1e-6)
+    # Check by integrating: both at constant accelerations, the gap's minimum is 0 at v = v_l.
+    t = (v - v_l) / -a
+    closed = (v * t + 0.5 * a * t * t) - v_l * t
+    np.testing.assert_allclose(closed, gap, rtol=1e-5)
+    assert float(idm.cah_acceleration(10.0, 8.0, 12.0, 0.0)) == 0.0
+    # An accelerating leader: its (capped) acceleration is added.
+    np.testing.assert_allclose(float(idm.cah_acceleration(10.0, 12.0, 8.0, 1.0)), 0.2, rtol=1e-5)
+
+
+def test_cah_stops_behind_a_leader_that_stops_first():
+    """A braking leader that stops before the follower catches up: the follower stops at the
+    same point, a = v^2 a_l / (v_l^2 - 2 s a_l) (both stopping distances meet)."""
+    gap, v, v_l, a_l = 20.0, 10.0, 8.0, -4.0
+    assert v_l * (v - v_l) <= -2.0 * gap * a_l  # 16 <= 160: the leader stops first
+    a = float(idm.cah_acceleration(gap, v, v_l, a_l))
+    np.testing.assert_allclose(a, 100.0 * a_l / (64.0 + 160.0), rtol=1e-6)
+    np.testing.assert_allclose(v * v / (-2.0 * a), gap + v_l * v_l / (-2.0 * a_l), rtol=1e-5)
+
+
+def test_acc_blend_is_idm_when_idm_is_milder_and_eases_towards_the_cah_otherwise():
+    b, c = 1.75, 0.99
+    assert float(idm.acc_blend(-1.0, -3.0, b, c)) == -1.0
+    # IDM far harsher than the CAH: about the CAH minus b (tanh saturates).
+    a = float(idm.acc_blend(-8.0, -0.5, b, c))
+    expected = 0.01 * -8.0 + 0.99 * (-0.5 + b * np.tanh(-7.5 / b))
+    np.testing.assert_allclose(a, expected, rtol=1e-6)
+    assert -0.5 - b - 0.1 < a < -0.5
+    # Coolness 0 is IDM.
+    assert float(idm.acc_blend(-8.0, -0.5, b, 0.0)) == -8.0
+    # Continuous where the two meet.
+    np.testing.assert_allclose(float(idm.acc_blend(-2.0, -2.0 + 1e-4, b, c)), -2.0, atol=1e-3)

@@ -295,8 +295,9 @@ def test_yield_deceleration_is_continuous_where_the_two_laws_meet():
 def test_a_car_yields_to_a_crossing_ego_instead_of_stopping_for_it(layout):
     """An ego crossing a northbound lane at 5 m/s, 25 m ahead of a car at 10 m/s, leaves the
     lane in 0.69 s; the car arrives 2.2 s later at its speed, a hair inside the 1.5 s
-    clearance. It eases off by the yield law's 0.85 m/s^2, where IDM (crossing_yield off)
-    brakes hard for the ego as for a car standing in the lane."""
+    clearance. It eases off by the yield law's 0.85 m/s^2, where IDM (crossing_yield and
+    ego_follow_acc off: the v1 world) brakes hard for the ego as for a car standing in the
+    lane."""
     rid = route_id(SOUTH, STRAIGHT_INNER)
     veh = cars(rid, [30.0], [10.0])
     x, y, _ = pose_on_route(layout.routes, jnp.int32(rid), jnp.float32(55.0))
@@ -304,7 +305,7 @@ def test_a_car_yields_to_a_crossing_ego_instead_of_stopping_for_it(layout):
     seen = push_pose(pose_history(ego, DT), ego)
     yielded = step_traffic(layout, veh, seen, 4.5, 1.8, GREEN_ALL, P, DT)
     followed = step_traffic(layout, veh, seen, 4.5, 1.8, GREEN_ALL,
-                            P.__class__(crossing_yield=False), DT)
+                            P.__class__(crossing_yield=False, ego_follow_acc=False), DT)
     gap = 25.0 - 0.9 - 2.25  # ego's half width along the lane, the car's half length
     leaves = (2.25 + 0.9 + LATERAL_MARGIN) / 5.0
     expected = float(yield_deceleration(jnp.float32(gap), jnp.float32(10.0),
@@ -322,3 +323,44 @@ def test_a_car_stops_for_an_ego_that_stands_across_its_lane(layout):
     final, traj = run(layout, cars(rid, [10.0], [12.0]), 200, ego=make_ego(x, y, 0.0, 0.0))
     gap = 60.0 - np.asarray(traj.s[:, 0]) - 0.9 - 2.25
     assert np.all(gap > 0.0) and float(final.speed[0]) < 0.05
+
+
+def _cut_in(layout, gap, ego_speed, car_speed, p):
+    """An ego just ahead of a northbound car in its lane, `gap` metres bumper to bumper, at
+    constant speed for the whole history: the car's first step."""
+    rid = route_id(SOUTH, STRAIGHT_INNER)
+    car_s = 20.0
+    x, y, h = pose_on_route(layout.routes, jnp.int32(rid), jnp.float32(car_s + gap + 4.5))
+    ego = make_ego(x, y, h, ego_speed)
+    seen = push_pose(pose_history(ego, DT), ego)
+    veh = cars(rid, [car_s], [car_speed])
+    return step_traffic(layout, veh, seen, 4.5, 1.8, GREEN_ALL, p, DT)
+
+
+def test_a_follower_of_the_ego_brakes_as_the_acc_model_for_a_safe_cut_in(layout):
+    """A cut-in 8 m ahead, 3 m/s slower: matching its speed needs 9 / 16 = 0.56 m/s^2; IDM
+    (ego_follow_acc off) brakes at the car's limit, the ACC model near the CAH minus b."""
+    acc = _cut_in(layout, 8.0, 7.0, 10.0, P)
+    plain = _cut_in(layout, 8.0, 7.0, 10.0, P.__class__(ego_follow_acc=False))
+    assert bool(acc.ego_leader[0]) and bool(plain.ego_leader[0])
+    a_cah = float(idm.cah_acceleration(8.0, 10.0, 7.0, 0.0))
+    np.testing.assert_allclose(a_cah, -9.0 / 16.0, rtol=1e-5)
+    assert float(plain.accel[0]) < -6.0
+    assert a_cah - P.idm.comfort_decel - 0.1 < float(acc.accel[0]) < a_cah
+
+
+def test_a_follower_of_the_ego_still_brakes_hard_for_a_close_cut_in(layout):
+    """1 m ahead and 6 m/s slower the kinematics alone need 18 m/s^2: the ACC model brakes at
+    the driver's cap as IDM does."""
+    acc = _cut_in(layout, 1.0, 4.0, 10.0, P)
+    assert float(acc.accel[0]) <= -P.idm.max_decel + 1e-4
+
+
+def test_cars_behind_cars_keep_plain_idm(layout):
+    """The ACC model is only for followers of the ego: a platoon steps bitwise as before."""
+    rid = route_id(SOUTH, STRAIGHT_INNER)
+    veh = cars(rid, [10.0, 22.0], [12.0, 6.0])
+    a, _ = run(layout, veh, 30)
+    b, _ = run(layout, veh, 30, p=P.__class__(ego_follow_acc=False))
+    assert np.array_equal(np.asarray(a.s), np.asarray(b.s))
+    assert np.array_equal(np.asarray(a.speed), np.asarray(b.speed))

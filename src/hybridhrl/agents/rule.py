@@ -54,9 +54,9 @@ class RuleThresholds(eqx.Module):
     """
 
     lt_time_gap: float = 2.8  # left turn: smallest accepted |arrival-time difference| [s]
-    gs_gap_ahead: float = 6.0  # go straight: smallest gap to the adjacent leader [m]
-    gs_gap_behind: float = 10.0  # go straight: smallest gap to the adjacent follower [m]
-    gs_behind_time: float = 0.5  # go straight: extra gap per m/s of follower closing speed [s]
+    gs_gap_ahead: float = 10.0  # go straight: smallest gap to the adjacent leader [m]
+    gs_gap_behind: float = 3.0  # go straight: smallest gap to the adjacent follower [m]
+    gs_behind_time: float = 3.0  # go straight: extra gap per m/s of follower closing speed [s]
     gs_blocked_distance: float = 40.0  # go straight: a slow leader this close blocks [m]
     gs_blocked_speed: float = 1.0  # go straight: a leader slower than this blocks [m/s]
 

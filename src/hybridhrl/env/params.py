@@ -247,6 +247,7 @@ LEGACY_WORLD = {
     "drivers.clearance_time": float("inf"),
     "traffic.safe_spawn": False,
     "traffic.crossing_yield": False,
+    "traffic.ego_follow_acc": False,
     "traffic.turn_slowdown_distance": 15.0,
     "traffic.turn_decel_share": 1.0,
 }

@@ -39,8 +39,10 @@ GRIDS = {
     "left_turn": {"lt_time_gap": _frange(0.6, 4.0, 0.2)},
     "go_straight": {
         "gs_gap_ahead": (1.0, 3.0, 6.0, 10.0),
-        "gs_gap_behind": (1.0, 3.0, 6.0, 10.0),
-        "gs_behind_time": (0.0, 0.5, 1.0),
+        "gs_gap_behind": (3.0, 6.0, 10.0, 15.0),
+        # Up to 3 s per m/s of closing speed: a follower reacts one reaction time (0.75-1.5 s)
+        # late and the lane change takes about 2 s, both eaten by the closing speed.
+        "gs_behind_time": (0.0, 0.5, 1.0, 1.5, 2.0, 3.0),
     },
 }
 

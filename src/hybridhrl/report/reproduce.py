@@ -28,7 +28,7 @@ from hybridhrl import __version__
 from hybridhrl._io import atomic_write_json, atomic_write_text
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.calibration import measured_flow
-from hybridhrl.evaluate.harness import evaluate_policy
+from hybridhrl.evaluate.harness import enable_compilation_cache, evaluate_policy
 from hybridhrl.evaluate.policies import env_for, load_policy
 from hybridhrl.evaluate.rollout import case_keys, rollout
 from hybridhrl.evaluate.seeds import NUM_TEST_CASES, train_seed
@@ -103,7 +103,11 @@ def run_done(folder: Path, run: PlannedRun) -> bool:
 
 
 def execute(run: PlannedRun, folder: Path, episodes: int) -> None:
-    """Evaluate the rule, or train (resuming) the learned method, into `folder`."""
+    """Evaluate the rule, or train (resuming) the learned method, into `folder`. Turns on
+    JAX's persistent compilation cache (a worker process is a fresh interpreter): runs that
+    compile the same program (the evaluations of the 2-layer variants, the figures'
+    rollouts at other densities) compile it once."""
+    enable_compilation_cache()
     folder.mkdir(parents=True, exist_ok=True)
     if not run.trains:
         doc = evaluate_policy(run.scenario, load_policy("rule", run.scenario),
@@ -384,6 +388,7 @@ def reproduce(preset: str, out, *, seeds: int | None = None, episodes: int = NUM
     out = Path(out)
     wanted = manifest(preset, plan[0].seeds, episodes)
     check_folder(out, wanted)
+    enable_compilation_cache()
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / MANIFEST, wanted)
     t0 = time.perf_counter()

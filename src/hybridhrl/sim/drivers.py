@@ -268,3 +268,13 @@ def perceived_ego(seen, reaction_time, dt) -> EgoPose:
     `round(reaction_time / dt)` steps back, fields of shape (N,). One row gather."""
     rows = seen[reaction_lag(reaction_time, dt, seen.shape[-2])]  # (N, 4)
     return EgoPose(**{f: rows[..., i] for i, f in enumerate(POSE_FIELDS)})
+
+
+def perceived_ego_accel(seen, reaction_time, dt):
+    """The ego's acceleration each car perceives [m/s^2], shape (N,): the speed change between
+    the rows one reaction time and one step more back in the history `seen` (H, 4), over `dt`
+    (0 at the oldest row, whose predecessor is not kept)."""
+    h = seen.shape[-2]
+    lag = reaction_lag(reaction_time, dt, h)
+    before = jnp.minimum(lag + 1, h - 1)
+    return (seen[lag, 3] - seen[before, 3]) * (1.0 / dt)

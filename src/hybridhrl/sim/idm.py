@@ -1,4 +1,5 @@
-"""Intelligent Driver Model (Treiber, Hennecke, Helbing 2000)."""
+"""Intelligent Driver Model (Treiber, Hennecke, Helbing 2000) and its ACC variant, IDM blended
+with the constant-acceleration heuristic (Kesting, Treiber, Helbing 2010)."""
 
 from __future__ import annotations
 
@@ -53,6 +54,39 @@ def idm_acceleration(v, v0, gap, dv, p: IDMParams):
     interaction = (desired_gap(v, dv, p) / jnp.maximum(gap, GAP_FLOOR)) ** 2
     acc = p.max_accel * (free - interaction)
     return jnp.maximum(acc, -p.max_decel)
+
+
+def cah_acceleration(gap, v, v_lead, a_lead):
+    """Constant-acceleration heuristic [m/s^2]: the deceleration that just avoids a collision
+    if both cars keep their present accelerations, the leader's being `a_lead` (Kesting,
+    Treiber & Helbing 2010, "Enhanced intelligent driver model to access the impact of driving
+    strategies on traffic capacity", Phil. Trans. R. Soc. A 368; `a_lead` is their
+    min(a_l, a)).
+
+    When a decelerating leader stops before the gap closes (v_lead (v - v_lead) <= -2 s a_lead)
+    the follower stops at the same point: v^2 a_lead / (v_lead^2 - 2 s a_lead). Otherwise it
+    matches the leader's speed at zero gap: a_lead - max(v - v_lead, 0)^2 / (2 s). A leader
+    that does not decelerate never "stops first" (a standing leader is the second case).
+    """
+    s = jnp.maximum(gap, GAP_FLOOR)
+    dv = v - v_lead
+    brakes = a_lead < 0.0
+    stops_first = brakes & (v_lead * dv <= -2.0 * s * a_lead)
+    denom = jnp.where(stops_first, v_lead * v_lead - 2.0 * s * a_lead, 1.0)  # > 0 when used
+    a_stop = v * v * a_lead / denom
+    a_match = a_lead - jnp.maximum(dv, 0.0) ** 2 / (2.0 * s)
+    return jnp.where(stops_first, a_stop, a_match)
+
+
+def acc_blend(a_idm, a_cah, comfort_decel, coolness):
+    """The ACC model's acceleration [m/s^2] from IDM's and the CAH's (Kesting et al.
+    2010): IDM where it asks for more (or equal) than the CAH, else mostly the CAH, eased
+    towards IDM by at most `comfort_decel` (b tanh((a_IDM - a_CAH) / b)). `coolness` c in
+    [0, 1]: 0 is IDM, their value 0.99 reacts to a cut-in at a safe distance near b, where
+    IDM's dynamic term brakes far harder than the kinematics need."""
+    eased = a_cah + comfort_decel * jnp.tanh((a_idm - a_cah) / comfort_decel)
+    mixed = (1.0 - coolness) * a_idm + coolness * eased
+    return jnp.where(a_idm >= a_cah, a_idm, mixed)
 
 
 def equilibrium_gap(v, v0, p: IDMParams):

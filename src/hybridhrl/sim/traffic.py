@@ -3,7 +3,8 @@
 All functions act on one scene (vehicle arrays of shape (N,)); batch with `jax.vmap`.
 Pairwise work is an (N, N) array computation, never a Python loop over vehicles.
 
-Each car follows IDM with its own driver's constants (`hybridhrl.sim.drivers`). It sees other
+Each car follows IDM with its own driver's constants (`hybridhrl.sim.drivers`), the ego with
+the ACC model (IDM with the constant-acceleration heuristic). It sees other
 cars and the stop lines without delay, and the ego one reaction time late (`perceived_ego`);
 braking for the ego is capped at the driver's `brake_cap`, so a cut-in closer than the
 reaction-plus-braking distance ends in a collision.
@@ -25,6 +26,7 @@ from hybridhrl.sim.drivers import (
     draw_drivers,
     driver_idm,
     perceived_ego,
+    perceived_ego_accel,
 )
 from hybridhrl.sim.fusion import computed_once
 from hybridhrl.sim.layout import ROUTES_PER_ARM, Layout, jax_tree_take, project_to_route
@@ -69,6 +71,16 @@ class TrafficParams(eqx.Module):
     # crossing ego as a car standing (or, oncoming, driving) in the lane and brakes at its
     # cap for an ego that leaves the lane in a second (the v1 world).
     crossing_yield: bool = True
+    # A car following the ego (the ego cut in ahead of it, or drives ahead of it in its lane)
+    # drives the ACC model: IDM blended with the constant-acceleration heuristic
+    # (`idm.acc_blend`, Kesting, Treiber & Helbing 2010), with the ego's speed and
+    # acceleration as perceived one reaction time late. IDM alone brakes for a cut-in at a safe
+    # distance far harder than the kinematics need (a median 5.2 m/s^2 where matching the
+    # ego's speed 2 m behind it needs 1.5 m/s^2: docs/experiments.md, "Followers of a
+    # cutting-in ego"). Cars following each other keep plain IDM (they never cut in).
+    # False: IDM for every leader (the world before this change).
+    ego_follow_acc: bool = True
+    acc_coolness: float = 0.99  # the ACC model's coolness factor c [-], their value
 
     def __check_init__(self):
         o = "TrafficParams"
@@ -78,6 +90,7 @@ class TrafficParams(eqx.Module):
         check_range(o, "leave_after", self.leave_after, 0.0)
         check_range(o, "entry_gap_min", self.entry_gap_min, 0.0)
         check_range(o, "entry_gap_mean", self.entry_gap_mean, 0.0)
+        check_range(o, "acc_coolness", self.acc_coolness, 0.0, 1.0)
         check_spreads(self.idm, self.drivers)
         cap = self.drivers.brake_cap
         if not isinstance(cap, jax.core.Tracer) and not isinstance(
@@ -261,7 +274,8 @@ def step_traffic(
         (`perceived_ego`).
 
     The leader is the nearest of: another vehicle (`leader_gaps`), the perceived ego when it
-    intrudes into the route ahead (`ego_as_leader`), and a stop line on red. Braking for the
+    intrudes into the route ahead (`ego_as_leader`), and a stop line on red; a car following
+    the ego drives the ACC model (`TrafficParams.ego_follow_acc`). Braking for the
     ego is capped at the driver's `brake_cap`; the result's `ego_leader` flags the cars that
     reacted to the ego and `accel` holds what they applied. Held vehicles stay put. Vehicles
     that went `leave_after` metres into their exit lane become invalid.
@@ -280,8 +294,12 @@ def step_traffic(
     lead_speed = jnp.where(gap == gap_v, speed_v, jnp.where(gap == gap_f, speed_e, 0.0))
     follows_ego = (gap != gap_v) & (gap == gap_f) & (gap_f < idm.FREE_GAP)
     v0 = turn_speed_limit(layout, veh, p)
-    acc = idm.idm_acceleration(veh.speed, v0, gap, veh.speed - lead_speed,
-                               driver_idm(drv, p.idm))
+    idm_p = driver_idm(drv, p.idm)
+    acc = idm.idm_acceleration(veh.speed, v0, gap, veh.speed - lead_speed, idm_p)
+    a_ego = jnp.minimum(perceived_ego_accel(ego_seen, drv.reaction_time, dt), idm_p.max_accel)
+    a_acc = idm.acc_blend(acc, idm.cah_acceleration(gap, veh.speed, lead_speed, a_ego),
+                          idm_p.comfort_decel, p.acc_coolness)
+    acc = jnp.where(p.ego_follow_acc & follows_ego, a_acc, acc)
     a_yield = -yield_deceleration(exit_e, veh.speed, leaves_e, p.drivers.clearance_time,
                                   drv.min_gap)
     yield_binds = yields & (a_yield < acc)
