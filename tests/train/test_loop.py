@@ -72,6 +72,19 @@ def test_option_replay_holds_one_entry_per_finished_option():
     np.testing.assert_allclose(np.asarray(s.option_replay.data.discount)[0, :4], gamma)
 
 
+def test_update_alone_is_one_gradient_step_per_seed(program):
+    s, _ = program.chunk(program.init(seed_keys(5, 2)))
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    s1, losses = program.update(keys, s)
+    assert np.asarray(s1.updates).tolist() == (np.asarray(s.updates) + 1).tolist()
+    assert not same(s1.nets, s.nets)
+    assert same(s1.replay, s.replay) and same(s1.slots, s.slots)  # nothing but learning moves
+    assert set(losses) == {"loss_b", "loss_t", "loss_s"}
+    assert all(np.asarray(v).shape == (2,) for v in losses.values())
+    s2, _ = program.update(keys, s)
+    assert same(s1.nets, s2.nets)  # a pure function of its keys and state
+
+
 def test_pure_train_matches_chunk_by_chunk(program, tiny):
     keys = seed_keys(3, 2)
     state, metrics = program.train(keys)

@@ -120,6 +120,8 @@ class TrainProgram:
     init: keys (S, 2) -> TrainState with leaves (S, ...).
     chunk: TrainState -> (TrainState, metrics (S,) summed over `chunk_steps` iterations).
     train: keys (S, 2) -> (final TrainState, metrics with leaves (num_chunks, S)).
+    update: (keys (S, 2), TrainState) -> (TrainState, losses (S,)): one Double DQN update
+      per seed, as an iteration runs `updates_per_step` of them (benchmarks time it alone).
     validate: (networks (S, ...), case keys (E, 2)) -> EpisodeRecord (S, E): the greedy
       policies on held-out cases, under the evaluation reward weights.
     """
@@ -134,6 +136,7 @@ class TrainProgram:
     init: Callable
     chunk: Callable
     train: Callable
+    update: Callable
     validate: Callable
 
     def policy(self, nets) -> LearnedPolicy:
@@ -389,7 +392,8 @@ def make_train(config: TrainConfig) -> TrainProgram:
     return TrainProgram(config=c, env=env, env_params=params, eval_params=eval_params,
                         spec=spec, thresholds=thresholds, ctrl=ctrl,
                         init=jax.jit(jax.vmap(init_one)), chunk=jax.jit(jax.vmap(chunk_one)),
-                        train=jax.jit(train), validate=eqx.filter_jit(validate))
+                        train=jax.jit(train), update=jax.jit(jax.vmap(update)),
+                        validate=eqx.filter_jit(validate))
 
 
 def seed_keys(seed: int, num_seeds: int):
