@@ -160,7 +160,8 @@ def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoPose, ego_length, ego_w
     an ego that is not crossing) and exit_gap [m] the gap to where it leaves it.
     """
     s_e, lat_e, h_route = project_to_route(layout.routes, veh.route, ego.x, ego.y)
-    dh = ego.heading - h_route
+    s_e, lat_e = computed_once(s_e, veh.length), computed_once(lat_e, veh.length)
+    dh = computed_once(ego.heading - h_route, veh.length)
     c, s = jnp.abs(jnp.cos(dh)), jnp.abs(jnp.sin(dh))
     ego_half_across = 0.5 * ego_length * s + 0.5 * ego_width * c
     ego_half_along = 0.5 * ego_length * c + 0.5 * ego_width * s
@@ -182,7 +183,8 @@ def ego_as_leader(layout: Layout, veh: Vehicles, ego: EgoPose, ego_length, ego_w
     clears = crossing & (leaves_in + clearance_time < arrives_in)
     gap = jnp.where(blocks & ahead & ~clears, gap, idm.FREE_GAP)
     return (computed_once(gap, veh.length), computed_once(v_along, veh.length),
-            jnp.where(crossing, leaves_in, jnp.inf), exit_gap)
+            computed_once(jnp.where(crossing, leaves_in, jnp.inf), veh.length),
+            computed_once(exit_gap, veh.length))
 
 
 def yield_deceleration(gap, speed, leaves_in, clearance_time, min_gap):
