@@ -1,0 +1,53 @@
+"""Speed work changes no result: a fixed-seed `smoke` training (2-layer left turn, one seed, two
+chunks) gives, bit for bit, the chunk metrics and the network bytes pinned in
+tests/train/data/smoke_training.json (the training guard of issue 17, beside the rule's
+500-case pin). A change to the world, the agents or the loop's results regenerates the file
+on purpose, with the reason in its commit:
+
+    python tests/train/test_training_pin.py      # rewrites the pinned file
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from hybridhrl.train.config import load_preset
+from hybridhrl.train.loop import make_train, seed_keys
+
+PIN = Path(__file__).parent / "data" / "smoke_training.json"
+CHUNKS = 2
+
+
+def fingerprint() -> dict:
+    config = load_preset("smoke", "left_turn", "hybrid2", num_seeds=1)
+    program = make_train(config)
+    state = program.init(seed_keys(0, 1))
+    chunks = []
+    for _ in range(CHUNKS):
+        state, metrics = program.chunk(state)
+        chunks.append({k: np.asarray(v).tolist() for k, v in sorted(metrics.items())})
+    digest = hashlib.sha256()
+    for leaf in jax.tree_util.tree_leaves(eqx.filter(state.nets, eqx.is_array)):
+        digest.update(np.asarray(leaf).tobytes())
+    return {"chunks": chunks, "nets_sha256": digest.hexdigest(),
+            "steps": np.asarray(state.step).tolist(), "updates": np.asarray(state.updates).tolist()}
+
+
+def test_smoke_training_gives_the_pinned_metrics_and_networks():
+    want = json.loads(PIN.read_text())
+    got = fingerprint()
+    assert got["steps"] == want["steps"] and got["updates"] == want["updates"]
+    for i, (g, w) in enumerate(zip(got["chunks"], want["chunks"], strict=True)):
+        assert g == w, f"chunk {i}: " + ", ".join(k for k in w if g.get(k) != w[k])
+    assert got["nets_sha256"] == want["nets_sha256"]
+
+
+if __name__ == "__main__":
+    PIN.write_text(json.dumps(fingerprint(), indent=1) + "\n")
+    print(f"wrote {PIN}")
