@@ -57,6 +57,8 @@ def test_a_tiny_reproduction_writes_its_tables_figures_and_manifest(done):
         assert (out / fig).stat().st_size > 1000, fig
         assert f"]({fig})" in text
     assert "## Sample efficiency" in text
+    targets = text.split("## Targets")[1].split("## Sample efficiency")[0]
+    assert "### Go straight, HybridHRL 3-layer" in targets and "vs the paper's 95.6 %" in targets
     from hybridhrl import sumo
 
     if sumo.available():  # the transfer section: both policies in SUMO, failures rendered
@@ -76,6 +78,29 @@ def test_a_tiny_reproduction_writes_its_tables_figures_and_manifest(done):
     assert manifest["preset"] == "smoke" and manifest["episodes"] == 4
     assert (out / "runs/go_straight/rule/eval.json").is_file()
     assert json.loads((out / "runs/go_straight/hybrid3/summary.json").read_text())["finished"]
+
+
+def test_a_missed_target_gets_the_oracle_and_seed_0s_failures_rendered(done, monkeypatch):
+    out, _, _ = done
+    from hybridhrl.report import targets
+
+    monkeypatch.setattr(targets, "FORCED_BRAKE_MAX", -1.0)  # any run now misses its target
+    plan = plan_mod.make_plan("smoke", TINY["seeds"], TINY["scenarios"], TINY["methods"])
+    [entry] = rep.target_entries(out, plan, "smoke", TINY["episodes"])
+    assert (entry["scenario"], entry["method"]) == ("go_straight", "hybrid3")
+    oracle = json.loads((out / "oracle_go_straight.json").read_text())
+    assert entry["oracle"] == oracle and oracle["episodes"] == TINY["episodes"]
+    records = rep.evaluate_policy("go_straight", rep.load_policy(
+        str(out / "runs/go_straight/hybrid3"), "go_straight"), episodes=TINY["episodes"])
+    fails = rep.failures(records["records"])
+    assert entry["seed0"] == targets.placement(fails, oracle)
+    kinds = [k for _, k in targets.first_of_each_kind(fails)]
+    assert [name for name, _ in entry["gifs"]] == [f"target_go_straight_hybrid3_{k}.gif"
+                                                   for k in kinds]
+    for name, _ in entry["gifs"]:
+        assert (out / name).stat().st_size > 1000
+    text = "\n".join(targets.target_section([entry]))
+    assert "**missed by" in text and "The oracle solves" in text and "Seed 0 falls short" in text
 
 
 def test_a_second_call_trains_nothing_and_an_interrupted_plan_resumes(done, monkeypatch):

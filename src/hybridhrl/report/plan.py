@@ -21,6 +21,9 @@ PRESETS = ("smoke", "quick", "paper")
 DEFAULT_SEEDS = {"smoke": 2, "quick": 5, "paper": 10}
 # Test cases of the SUMO transfer section (at most --episodes): SUMO runs about 4 cases/s.
 SUMO_CASES = {"smoke": 20, "quick": 100, "paper": 200}
+# Test cases of the targets' oracle and failure analysis (at most --episodes): the oracle rolls
+# out about 60 policies per case (8 min for 500 left-turn cases on two cores, 15 go straight).
+ORACLE_CASES = {"smoke": 10, "quick": 100, "paper": 500}
 SUMO_FAILURES = 2  # SUMO failures rendered per policy in the transfer section
 MIN_REPORTED_SEEDS = 5  # below this, the report says its intervals are indicative only
 

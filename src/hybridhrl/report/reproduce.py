@@ -29,6 +29,7 @@ from hybridhrl._io import atomic_write_json, atomic_write_text
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.calibration import measured_flow
 from hybridhrl.evaluate.harness import enable_compilation_cache, evaluate_policy
+from hybridhrl.evaluate.oracle import solvability
 from hybridhrl.evaluate.policies import env_for, load_policy
 from hybridhrl.evaluate.rollout import case_keys, rollout
 from hybridhrl.evaluate.seeds import NUM_TEST_CASES, train_seed
@@ -40,6 +41,7 @@ from hybridhrl.report.efficiency import FRACTION, efficiency_cells
 from hybridhrl.report.plan import (
     LABELS,
     MIN_REPORTED_SEEDS,
+    ORACLE_CASES,
     SCENARIOS,
     SUMO_CASES,
     SUMO_FAILURES,
@@ -48,6 +50,14 @@ from hybridhrl.report.plan import (
     make_plan,
 )
 from hybridhrl.report.tables import beats_baselines, comparisons, scenario_table
+from hybridhrl.report.targets import (
+    TARGETS,
+    failures,
+    first_of_each_kind,
+    missed,
+    placement,
+    target_section,
+)
 from hybridhrl.train.config import load_preset
 from hybridhrl.train.driver import run_training
 from hybridhrl.train.logs import curve_rows
@@ -262,6 +272,53 @@ def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[
     return made
 
 
+def oracle_of(out: Path, scenario: str, cases: int) -> dict:
+    """The solvability oracle on the first `cases` test cases of `scenario`, cached in
+    DIR/oracle_<scenario>.json: it depends on the world and the cases only, which the
+    manifest pins."""
+    path = out / f"oracle_{scenario}.json"
+    if path.is_file():
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        if doc.get("episodes") == cases:
+            return doc
+    doc = solvability(scenario, episodes=cases)
+    atomic_write_json(path, doc)
+    return doc
+
+
+def target_entries(out: Path, plan, preset: str, episodes: int) -> list[dict]:
+    """The targets section's data (report.targets.target_section) for the runs of `plan`: a
+    missed target gets the oracle and seed 0's failures on the first ORACLE_CASES test cases,
+    the first failure of each kind rendered as DIR/target_<scenario>_<method>_<kind>.gif."""
+    runs, source, _ = _plan_policies(plan, out)
+    cases = min(episodes, ORACLE_CASES[preset])
+    entries = []
+    for scenario, method in TARGETS:
+        run = runs.get((scenario, method))
+        if run is None:
+            continue
+        metrics = per_seed_metrics(out / run.folder, run)
+        entry = {"scenario": scenario, "method": method, "success": metrics["success"],
+                 "forced_brake": metrics["forced_brake"], "oracle": None, "seed0": None,
+                 "gifs": []}
+        if missed(scenario, method, metrics):
+            policy = source(scenario, method)
+            doc = evaluate_policy(scenario, load_policy(policy, scenario), episodes=cases)
+            fails = failures(doc["records"])
+            entry["oracle"] = oracle_of(out, scenario, cases)
+            entry["seed0"] = placement(fails, entry["oracle"])
+            for case, kind in first_of_each_kind(fails):
+                name = f"target_{scenario}_{method}_{kind}.gif"
+                outcome = episode_gif(scenario, policy, out / name, case=case)
+                caption = (f"{scenario.replace('_', ' ')}, {LABELS[method]}, seed 0, test "
+                           f"case {case}: {kind.replace('_', ' ')}")
+                if outcome != kind:  # a forced brake: the episode itself may succeed
+                    caption += f" (the episode ends in {outcome.replace('_', ' ')})"
+                entry["gifs"].append((name, caption))
+        entries.append(entry)
+    return entries
+
+
 def transfer_policies(plan, runs_dir: Path) -> dict:
     """(scenario, label) -> policy source of the transfer section: the rule and the headline
     learned method of each scenario (its seed 0)."""
@@ -347,6 +404,7 @@ def write_report(out: Path, plan, info: dict) -> Path:
         results = {r.method: per_seed_metrics(out / r.folder, r) for r in runs}
         lines += [scenario_table(scenario, results), ""]
         lines += comparisons(scenario, results) + beats_baselines(scenario, results) + [""]
+    lines += target_section(info["targets"])
     lines += efficiency_section(out, plan) + [""]
     lines += transfer_section(info.get("transfer"))
     for name, caption in info["figures"]:
@@ -414,6 +472,7 @@ def reproduce(preset: str, out, *, seeds: int | None = None, episodes: int = NUM
         "density": {s: float(default_params(s).scene.density) for s in scenarios},
         "flow": {s: measured_flow(s, episodes=min(200, episodes)) for s in scenarios},
         "figures": write_figures(out, plan, out, episodes),
+        "targets": target_entries(out, plan, preset, episodes),
         "transfer": sumo_transfer(out, plan, preset, episodes),
     }
     info["wall"] = time.perf_counter() - t0
