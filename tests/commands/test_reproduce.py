@@ -53,3 +53,10 @@ def test_mistakes_are_refused_in_one_line(argv, words, refused, folders):
 def test_the_ray_backend_without_ray_names_the_extra(refused, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed
     refused(["reproduce", "--backend", "ray"], "pip install 'hybridhrl[ray]'")
+
+
+def test_the_per_run_line_gives_hours_minutes_seconds():
+    from hybridhrl.commands.reproduce import run_clock
+
+    assert run_clock(0) == "0:00:00" and run_clock(59.6) == "0:01:00"
+    assert run_clock(3723) == "1:02:03" and run_clock(36000 + 61) == "10:01:01"

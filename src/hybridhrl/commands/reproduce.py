@@ -17,6 +17,8 @@ every node, DIR on a filesystem they share); the results are the same as the loc
 from __future__ import annotations
 
 import contextlib
+import sys
+import time
 
 from hybridhrl.commands import (
     EPISODES_MAX,
@@ -49,6 +51,12 @@ def add_arguments(parser):
                              "local Ray instance on this machine's CPUs)")
 
 
+def run_clock(seconds: float) -> str:
+    """'1:02:03' (hours, minutes, seconds)."""
+    m, sec = divmod(int(round(seconds)), 60)
+    return f"{m // 60}:{m % 60:02d}:{sec:02d}"
+
+
 def run(args) -> int:
     from hybridhrl.evaluate.seeds import NUM_TEST_CASES
     from hybridhrl.report.backend import default_jobs, processes, ray_backend
@@ -69,10 +77,17 @@ def run(args) -> int:
     # Connect (a refused --address is reported here) before anything is written.
     runner = (ray_backend(args.address) if args.backend == "ray"
               else contextlib.nullcontext(processes(args.jobs or default_jobs())))
+    t0, finished = time.perf_counter(), []
     with runner as backend, progress(len(plan), f"reproduce {args.preset}", unit="run") as bar:
         def told(run, trained):
-            bar.set_postfix_str(f"{run.scenario}/{run.method} {'done' if trained else 'reused'}")
+            what = f"{run.scenario}/{run.method} {'done' if trained else 'reused'}"
+            finished.append(run)
+            bar.set_postfix_str(what)
             bar.update(1)
+            # A line per run as well: a reproduction takes hours and is often logged to a
+            # file, where the bar is hidden (and counts nothing).
+            bar.write(f"[{len(finished)}/{len(plan)}] {what}, "
+                      f"{run_clock(time.perf_counter() - t0)} elapsed", file=sys.stderr)
 
         report = reproduce(args.preset, out, seeds=args.seeds, episodes=episodes,
                            progress=told, backend=backend)
