@@ -125,6 +125,19 @@ def test_a_second_call_trains_nothing_and_an_interrupted_plan_resumes(done, monk
         (out / "rule.bak").rename(out / "runs/go_straight/rule/eval.json")
 
 
+def test_the_command_runs_part_of_the_plan_and_says_each_run(done, monkeypatch, capsys):
+    out, _, _ = done
+    from hybridhrl import cli
+
+    monkeypatch.setattr(rep, "execute", lambda run, folder, episodes: pytest.fail("trained"))
+    argv = ["reproduce", "--preset", "smoke", "--seeds", "1", "--episodes", "4", "--jobs", "1",
+            "--scenario", "go-straight", "--methods", "rule, hybrid3", "--out", str(out)]
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    assert "[1/2] go_straight/rule reused" in err and "[2/2] go_straight/hybrid3 reused" in err
+    assert "**Table II: go straight**" in (out / "report.md").read_text()
+
+
 def test_a_folder_of_another_preset_or_world_is_refused(done, tmp_path):
     out, _, _ = done
     with pytest.raises(ValueError, match="preset = 'smoke', not 'quick'"):

@@ -1,6 +1,7 @@
 """`hybridhrl reproduce`: the paper's tables and figures in one folder.
 
     hybridhrl reproduce [--preset smoke|quick|paper] [--seeds N] [--out DIR] [--episodes N]
+                        [--scenario left-turn|go-straight|both] [--methods M,M,...]
                         [--jobs N] [--backend local|ray] [--address HOST:PORT]
 
 Trains what is missing of the plan (rule, 2-layer, 3-layer, flat DDQN, the 2-layer agent
@@ -8,7 +9,9 @@ without heuristic exploration and with Algorithm 2's other reading, on both scen
 evaluates every run on the test cases and writes DIR/report.md with Tables I and II (95 %
 bootstrap intervals over seeds, the paper's rows beside ours), sample efficiency, the figures
 and episode GIFs. Rerun the same command to continue an interrupted
-reproduction; finished runs are reused. The local backend runs `--jobs` runs at once, each in
+reproduction; finished runs are reused. `--scenario` and `--methods` reproduce part of the plan
+(one table, some rows) into the same kind of folder; a later call with the whole plan reuses
+what that part trained. The local backend runs `--jobs` runs at once, each in
 its own process (default: one per CPU). With `--backend ray` each run to do is one Ray task
 (one CPU) on a local Ray instance, or on the cluster at `--address` (hybridhrl installed on
 every node, DIR on a filesystem they share); the results are the same as the local backend's.
@@ -23,10 +26,13 @@ import time
 from hybridhrl.commands import (
     EPISODES_MAX,
     UserError,
+    add_scenario_argument,
     check_output_dir,
     int_in,
     progress,
+    scenarios_of,
 )
+from hybridhrl.report.plan import METHODS
 
 PRESETS = ("smoke", "quick", "paper")  # kept equal to report.plan.PRESETS by a test
 
@@ -40,6 +46,10 @@ def add_arguments(parser):
                         help="reproduction folder (default: reproduce-PRESET)")
     parser.add_argument("--episodes", type=int_in(1, EPISODES_MAX), default=None,
                         help="test cases per evaluation (default: 500, the paper's)")
+    add_scenario_argument(parser, allow_both=True, default="both")
+    parser.add_argument("--methods", default=None, metavar="M,M,...",
+                        help="methods of the plan to run, comma-separated, among "
+                             f"{','.join(METHODS)} (default: all)")
     parser.add_argument("--backend", choices=("local", "ray"), default="local",
                         help="where the runs execute: on this machine, or one Ray task each "
                              "(needs hybridhrl[ray]; default: local)")
@@ -69,7 +79,15 @@ def run(args) -> int:
         raise UserError("--jobs is for --backend local (Ray gives each run one CPU)")
     out = check_output_dir(args.out or f"reproduce-{args.preset}", what="--out folder")
     episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
-    plan = make_plan(args.preset, args.seeds)
+    scenarios = tuple(scenarios_of(args.scenario))
+    methods = METHODS if args.methods is None else tuple(
+        m.strip() for m in args.methods.split(",") if m.strip())
+    try:
+        plan = make_plan(args.preset, args.seeds, scenarios, methods)
+    except ValueError as err:
+        raise UserError(str(err).replace("method = ", "--methods: ", 1)) from None
+    if not plan:
+        raise UserError("--methods names no method")
     try:
         check_folder(out, manifest(args.preset, plan[0].seeds, episodes))
     except ValueError as err:
@@ -90,6 +108,7 @@ def run(args) -> int:
                       f"{run_clock(time.perf_counter() - t0)} elapsed", file=sys.stderr)
 
         report = reproduce(args.preset, out, seeds=args.seeds, episodes=episodes,
-                           progress=told, backend=backend)
+                           scenarios=scenarios, methods=methods, progress=told,
+                           backend=backend)
     print(f"wrote {report}")
     return 0
