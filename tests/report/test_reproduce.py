@@ -93,7 +93,9 @@ def test_a_missed_target_gets_the_oracle_and_seed_0s_failures_rendered(done, mon
     records = rep.evaluate_policy("go_straight", rep.load_policy(
         str(out / "runs/go_straight/hybrid3"), "go_straight"), episodes=TINY["episodes"])
     fails = rep.failures(records["records"])
+    brakes = entry["seed0"].pop("brakes")
     assert entry["seed0"] == targets.placement(fails, oracle)
+    assert brakes["episodes"] == sum(records["records"]["forced_brake"])
     kinds = [k for _, k in targets.first_of_each_kind(fails)]
     assert [name for name, _ in entry["gifs"]] == [f"target_go_straight_hybrid3_{k}.gif"
                                                    for k in kinds]

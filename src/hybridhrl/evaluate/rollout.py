@@ -27,7 +27,7 @@ from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 
 __all__ = ["COLLISION", "OFF_ROAD", "OUTCOMES", "SUCCESS", "TIMEOUT", "EpisodeRecord",
            "Trajectory", "as_dynamic", "case_keys", "case_split", "episode_batch", "record_step",
-           "rollout", "start_record", "step_keys"]
+           "probe_rollout", "rollout", "start_record", "step_keys"]
 
 
 class EpisodeRecord(eqx.Module):
@@ -120,14 +120,17 @@ def record_step(rec: EpisodeRecord, info, reward, option, ended, params) -> Epis
     )
 
 
-def _episode(env, policy, params, num_steps: int, trajectory: bool, key):
+def _episode(env, policy, params, num_steps: int, trajectory: bool, key, probe=None):
+    """(EpisodeRecord, Trajectory or None, per-step probe output or None) of one episode;
+    `probe(state, output, new_state, info)` -> pytree, recorded at every step (its values
+    after the episode's end repeat the last step's)."""
     k_reset, k_init, k_run = case_split(key)
     obs, state = env.reset(k_reset, params)
     pstate = policy.init(k_init, obs, state, params)
     rec = start_record(state.task)
 
     def body(carry, t):
-        obs, state, pstate, rec, done = carry
+        (obs, state, pstate, rec, done), last = carry
         k_act, k_step = step_keys(k_run, t)
         out, pstate_new = policy.act(k_act, pstate, obs, state, params)
         obs_new, state_new, reward, term, trunc, info = env.step(k_step, state, out.action,
@@ -135,18 +138,30 @@ def _episode(env, policy, params, num_steps: int, trajectory: bool, key):
         ended = term | trunc
         rec_new = record_step(rec, info, reward, out.option, ended, params)
         carry_new = (obs_new, state_new, pstate_new, rec_new, done | ended)
-        carry_out = _freeze(done, carry, carry_new)
+        carry_out = _freeze(done, carry[0], carry_new)
         trace = None
         if trajectory:
             e = carry_out[1].ego
             trace = Trajectory(x=e.x, y=e.y, heading=e.heading, speed=e.speed,
                                option=jnp.where(done, -1, out.option),
                                waypoint=jnp.where(done, -1, out.waypoint), alive=~done)
-        return carry_out, trace
+        probed = None if probe is None else _freeze(done, last, probe(state, out, state_new,
+                                                                      info))
+        return (carry_out, probed), (trace, probed)
 
     carry = (obs, state, pstate, rec, jnp.array(False))
-    (_, _, _, rec, _), trace = jax.lax.scan(body, carry, jnp.arange(num_steps))
-    return rec, trace
+    last = None
+    if probe is not None:  # zeros in the probe's shapes (abstract evaluation, no compute)
+        def probe_of_a_step(k, pstate, obs, state):
+            out, _ = policy.act(k, pstate, obs, state, params)
+            _, new_state, _, _, _, info = env.step(k, state, out.action, params)
+            return probe(state, out, new_state, info)
+
+        shapes = jax.eval_shape(probe_of_a_step, k_init, pstate, obs, state)
+        last = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
+    ((_, _, _, rec, _), _), (trace, probed) = jax.lax.scan(body, (carry, last),
+                                                           jnp.arange(num_steps))
+    return rec, trace, probed
 
 
 def episode_batch(env, policy, params, keys, num_steps: int) -> EpisodeRecord:
@@ -156,8 +171,8 @@ def episode_batch(env, policy, params, keys, num_steps: int) -> EpisodeRecord:
 
 
 @eqx.filter_jit
-def _rollout_jit(env, policy, params, keys, num_steps, trajectory):
-    run = lambda k: _episode(env, policy, params, num_steps, trajectory, k)  # noqa: E731
+def _rollout_jit(env, policy, params, keys, num_steps, trajectory, probe=None):
+    run = lambda k: _episode(env, policy, params, num_steps, trajectory, k, probe)  # noqa: E731
     return jax.vmap(run)(keys)
 
 
@@ -185,29 +200,42 @@ def rollout(env, policy, params, keys, *, trajectory: bool = False, chunk: int |
     Returns:
       (EpisodeRecord with fields (E,), Trajectory or None).
     """
+    rec, trace, _ = _chunked(env, policy, params, keys, trajectory, None, chunk, progress)
+    return rec, trace
+
+
+def probe_rollout(env, policy, params, keys, probe, *, chunk: int | None = None):
+    """`rollout` that also records `probe(state, output, new_state, info)` (a pure function
+    of one scene's step returning a pytree of arrays; module-level, so that it compiles once)
+    at every step: returns (EpisodeRecord (E,), probe outputs (E, T, ...)); after an
+    episode's end the outputs repeat its last step's."""
+    rec, _, probed = _chunked(env, policy, params, keys, False, probe, chunk, None)
+    return rec, probed
+
+
+def _chunked(env, policy, params, keys, trajectory, probe, chunk, progress):
+    """(records, trajectory or None, probe outputs or None) of `keys`, `chunk` at a time."""
     num_steps = int(params.max_steps)
     dyn_params = as_dynamic(params)
     keys = jnp.asarray(keys)
     n = keys.shape[0]
     chunk = n if chunk is None else max(1, int(chunk))
-    recs, traces = [], []
+    parts = []
     for start in range(0, n, chunk):
         part = keys[start:start + chunk]
         if part.shape[0] < chunk and n > chunk:  # pad the last chunk: one compiled shape
             pad = jnp.repeat(part[-1:], chunk - part.shape[0], axis=0)
-            rec, tr = _rollout_jit(env, policy, dyn_params, jnp.concatenate([part, pad]),
-                                   num_steps, trajectory)
-            cut = lambda a, m=part.shape[0]: a[:m]  # noqa: E731
-            rec = jax.tree_util.tree_map(cut, rec)
-            tr = None if tr is None else jax.tree_util.tree_map(cut, tr)
+            out = _rollout_jit(env, policy, dyn_params, jnp.concatenate([part, pad]),
+                               num_steps, trajectory, probe)
+            out = jax.tree_util.tree_map(lambda a, m=part.shape[0]: a[:m], out)
         else:
-            rec, tr = _rollout_jit(env, policy, dyn_params, part, num_steps, trajectory)
-        recs.append(rec)
-        traces.append(tr)
+            out = _rollout_jit(env, policy, dyn_params, part, num_steps, trajectory, probe)
+        parts.append(out)
         if progress is not None:
-            jax.block_until_ready(rec)
+            jax.block_until_ready(out[0])
             progress(int(part.shape[0]))
     cat = lambda *xs: jnp.concatenate(xs)  # noqa: E731
-    rec = jax.tree_util.tree_map(cat, *recs)
-    trace = None if not trajectory else jax.tree_util.tree_map(cat, *traces)
-    return rec, trace
+    rec = jax.tree_util.tree_map(cat, *[p[0] for p in parts])
+    trace = None if not trajectory else jax.tree_util.tree_map(cat, *[p[1] for p in parts])
+    probed = None if probe is None else jax.tree_util.tree_map(cat, *[p[2] for p in parts])
+    return rec, trace, probed

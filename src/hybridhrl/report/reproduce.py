@@ -27,8 +27,9 @@ import jax
 from hybridhrl import __version__
 from hybridhrl._io import atomic_write_json, atomic_write_text
 from hybridhrl.env.params import default_params
+from hybridhrl.evaluate.brakes import brake_moments, summarize_moments
 from hybridhrl.evaluate.calibration import measured_flow
-from hybridhrl.evaluate.harness import enable_compilation_cache, evaluate_policy
+from hybridhrl.evaluate.harness import enable_compilation_cache, evaluate_policy, records_dict
 from hybridhrl.evaluate.oracle import solvability
 from hybridhrl.evaluate.policies import env_for, load_policy
 from hybridhrl.evaluate.rollout import case_keys, rollout
@@ -288,8 +289,9 @@ def oracle_of(out: Path, scenario: str, cases: int) -> dict:
 
 def target_entries(out: Path, plan, preset: str, episodes: int) -> list[dict]:
     """The targets section's data (report.targets.target_section) for the runs of `plan`: a
-    missed target gets the oracle and seed 0's failures on the first ORACLE_CASES test cases,
-    the first failure of each kind rendered as DIR/target_<scenario>_<method>_<kind>.gif."""
+    missed target gets the oracle and seed 0's failures on the first ORACLE_CASES test cases
+    (with its forced brakes taken apart, evaluate.brakes), the first failure of each kind
+    rendered as DIR/target_<scenario>_<method>_<kind>.gif."""
     runs, source, _ = _plan_policies(plan, out)
     cases = min(episodes, ORACLE_CASES[preset])
     entries = []
@@ -303,10 +305,13 @@ def target_entries(out: Path, plan, preset: str, episodes: int) -> list[dict]:
                  "gifs": []}
         if missed(scenario, method, metrics):
             policy = source(scenario, method)
-            doc = evaluate_policy(scenario, load_policy(policy, scenario), episodes=cases)
-            fails = failures(doc["records"])
+            loaded = load_policy(policy, scenario)
+            rec, moments = brake_moments(env_for(scenario, loaded), loaded,
+                                         default_params(scenario), case_keys(episodes=cases))
+            fails = failures(records_dict(rec))
             entry["oracle"] = oracle_of(out, scenario, cases)
-            entry["seed0"] = placement(fails, entry["oracle"])
+            entry["seed0"] = {**placement(fails, entry["oracle"]),
+                              "brakes": summarize_moments(moments)}
             for case, kind in first_of_each_kind(fails):
                 name = f"target_{scenario}_{method}_{kind}.gif"
                 outcome = episode_gif(scenario, policy, out / name, case=case)

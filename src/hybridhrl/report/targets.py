@@ -111,8 +111,9 @@ def verdict_line(what: str, v: dict, reference: str) -> str:
 
 def target_section(entries: list[dict]) -> list[str]:
     """Markdown of the targets. Each entry: {scenario, method, success (per seed), forced_brake
-    (per seed), oracle (evaluate.oracle.solvability result) and seed0 (placement), both None
-    when the targets are met, gifs [(file, caption)]}."""
+    (per seed), oracle (evaluate.oracle.solvability result) and seed0 (placement, with
+    `brakes`: evaluate.brakes.summarize_moments), both None when the targets are met, gifs
+    [(file, caption)]}."""
     lines = ["## Targets", "",
              "The paper's success rates for its protagonists (mean over seeds, 95 % bootstrap "
              f"interval) and at most {_pct(FORCED_BRAKE_MAX)} % forced brakes for the two "
@@ -152,6 +153,16 @@ def target_section(entries: list[dict]) -> list[str]:
                             + ("the shortfall is the learned policy's, not the world's."
                                if share >= 0.5 else
                                "most of them are hard for any careful driver.")))
+        brakes = None if seed0 is None else seed0.get("brakes")
+        if brakes and brakes["episodes"]:
+            sources = ", ".join(f"{label} {_pct(share)} %"
+                                for label, share in brakes["by_source"][:3])
+            lines.append(f"- Its {brakes['episodes']} forced brakes (`evaluate.brakes`, at the "
+                         f"first hard brake of each): the braking car {sources}; the ego was "
+                         f"slowing down under the conservative option in "
+                         f"{_pct(brakes['hesitating'])} % (a hesitation in the car's path) and "
+                         f"accelerating under the proactive one in {_pct(brakes['pressing'])} % "
+                         f"(a gap taken too short), at {brakes['ego_speed']:.1f} m/s (median).")
         lines.append("")
         for name, caption in e.get("gifs", []):
             lines += [f"![{caption}]({name})", "", f"*{caption}.*", ""]

@@ -1,0 +1,73 @@
+"""Forced brakes taken apart: who braked for the ego, and what the ego was doing then.
+
+At the first step of an episode in which a background car reacting to the ego braked harder
+than `EnvParams.hard_brake` (a forced brake), `brake_moments` records the hardest-braking
+car's route (its arm relative to the ego's and its movement) and the ego's speed,
+acceleration and active option. `summarize_moments` turns them into the shares a reader needs
+to tell a gap taken too short (the ego accelerating under the proactive option) from a
+hesitation in the car's path (the ego slowing down under the conservative option once it is
+already in the way).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from hybridhrl.evaluate.rollout import probe_rollout
+from hybridhrl.sim.layout import NUM_ARMS, ROUTES_PER_ARM, SOUTH
+
+# A background car's arm counted counter-clockwise from the ego's (the ego starts on SOUTH in
+# both scenarios), and its route kind (sim.layout: route_id = 4 * arm + kind).
+RELATIVE_ARMS = ("same arm", "from the right", "oncoming", "from the left")
+KINDS = ("straight", "straight", "left turn", "right turn")
+
+
+def brake_probe(state, output, new_state, info) -> dict:
+    """Per step: whether it forced a brake, the hardest-braking car's route, the ego's speed
+    [m/s] and acceleration [m/s^2] in the step and the option it acted under."""
+    v = new_state.vehicles
+    braking = jnp.where(v.ego_leader, -v.accel, -jnp.inf)
+    return {"forced": info.forced_brake, "route": v.route[jnp.argmax(braking)],
+            "ego_speed": state.ego.speed, "ego_accel": info.accel,
+            "option": jnp.asarray(output.option, jnp.int32)}
+
+
+def first_forced(probed: dict) -> dict:
+    """The probe's values at each episode's first forced-brake step, as numpy arrays over the
+    episodes that have one, plus `case` (their indices)."""
+    forced = np.asarray(probed["forced"])  # (E, T)
+    has = forced.any(axis=1)
+    step = forced.argmax(axis=1)[has]
+    cases = np.flatnonzero(has)
+    out = {k: np.asarray(v)[cases, step] for k, v in probed.items() if k != "forced"}
+    out["case"] = cases
+    return out
+
+
+def brake_moments(env, policy, params, keys):
+    """(EpisodeRecord (E,), first_forced moments) of `policy` on the episodes of `keys`."""
+    rec, probed = probe_rollout(env, policy, params, keys, brake_probe)
+    return rec, first_forced(probed)
+
+
+def summarize_moments(m: dict) -> dict:
+    """{episodes, by_source: [(label, share)] most common first, hesitating (share with the
+    ego slowing down under the conservative option), pressing (accelerating under the
+    proactive one), ego_speed (median, m/s)}; shares None without forced brakes."""
+    n = int(len(m["case"]))
+    if n == 0:
+        return {"episodes": 0, "by_source": [], "hesitating": None, "pressing": None,
+                "ego_speed": None}
+    route = np.asarray(m["route"])
+    arm = (route // ROUTES_PER_ARM - SOUTH) % NUM_ARMS
+    labels = [f"{RELATIVE_ARMS[a]} {KINDS[k]}" for a, k in zip(arm, route % ROUTES_PER_ARM,
+                                                                  strict=True)]
+    names, counts = np.unique(labels, return_counts=True)
+    order = np.argsort(-counts, kind="stable")
+    accel, option = np.asarray(m["ego_accel"]), np.asarray(m["option"])
+    return {"episodes": n,
+            "by_source": [(str(names[i]), float(counts[i] / n)) for i in order],
+            "hesitating": float(np.mean((option == 0) & (accel < 0.0))),
+            "pressing": float(np.mean((option == 1) & (accel >= 0.0))),
+            "ego_speed": float(np.median(m["ego_speed"]))}

@@ -1,0 +1,60 @@
+"""Forced brakes taken apart: the probe changes no record, and its first forced-brake moments
+are those of the records."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hybridhrl.agents.rule import RulePolicy
+from hybridhrl.env.env import IntersectionEnv
+from hybridhrl.env.params import default_params
+from hybridhrl.evaluate import brakes
+from hybridhrl.evaluate.rollout import case_keys, rollout
+
+CASES = 24  # the rule forces a hard brake in about a quarter of the left-turn cases
+
+
+@pytest.fixture(scope="module")
+def moments():
+    env, params = IntersectionEnv("left_turn"), default_params("left_turn")
+    policy, keys = RulePolicy("left_turn"), case_keys(episodes=CASES)
+    plain, _ = rollout(env, policy, params, keys)
+    rec, m = brakes.brake_moments(env, policy, params, keys)
+    return plain, rec, m
+
+
+def test_the_probe_changes_no_record_and_finds_every_forced_brake(moments):
+    plain, rec, m = moments
+    for field in plain.__dataclass_fields__:
+        np.testing.assert_array_equal(np.asarray(getattr(rec, field)),
+                                      np.asarray(getattr(plain, field)), err_msg=field)
+    forced = np.flatnonzero(np.asarray(rec.forced_brake))
+    assert forced.size > 0
+    np.testing.assert_array_equal(m["case"], forced)
+    # the rule acts under an option, the braking car reacted to the ego: a real route
+    assert set(np.unique(m["option"])) <= {0, 1}
+    assert np.all((m["route"] >= 0) & (m["route"] < 16)) and np.all(m["ego_speed"] >= 0)
+
+
+def test_first_forced_takes_each_episodes_first_forced_step():
+    probed = {"forced": np.array([[0, 1, 1], [0, 0, 0], [1, 0, 1]], bool),
+              "route": np.array([[5, 8, 9], [1, 1, 1], [2, 3, 4]]),
+              "ego_speed": np.zeros((3, 3)), "ego_accel": np.zeros((3, 3)),
+              "option": np.zeros((3, 3), int)}
+    m = brakes.first_forced(probed)
+    np.testing.assert_array_equal(m["case"], [0, 2])
+    np.testing.assert_array_equal(m["route"], [8, 2])
+
+
+def test_the_summary_names_the_braking_car_and_what_the_ego_did():
+    m = {"case": np.arange(4), "route": np.array([8, 8, 9, 6]),  # north straight x2, north
+         "ego_speed": np.array([2.0, 4.0, 6.0, 8.0]),               # outer straight, east left
+         "ego_accel": np.array([-1.0, 0.5, -2.0, 1.0]),
+         "option": np.array([0, 1, 1, 0])}
+    s = brakes.summarize_moments(m)
+    assert s["episodes"] == 4 and s["ego_speed"] == pytest.approx(5.0)
+    assert s["by_source"] == [("oncoming straight", 0.75), ("from the right left turn", 0.25)]
+    assert s["hesitating"] == pytest.approx(0.25) and s["pressing"] == pytest.approx(0.25)
+    none = brakes.summarize_moments({k: np.array([]) for k in m})
+    assert none["episodes"] == 0 and none["hesitating"] is None
