@@ -32,29 +32,29 @@ def test_the_probe_changes_no_record_and_finds_every_forced_brake(moments):
     forced = np.flatnonzero(np.asarray(rec.forced_brake))
     assert forced.size > 0
     np.testing.assert_array_equal(m["case"], forced)
-    # the rule acts under an option, the braking car reacted to the ego: a real route
-    assert set(np.unique(m["option"])) <= {0, 1}
+    # the braking car reacted to the ego on a real route, harder than the limit
     assert np.all((m["route"] >= 0) & (m["route"] < 16)) and np.all(m["ego_speed"] >= 0)
+    np.testing.assert_array_less(4.0, m["decel"])
+    assert np.all(m["step"] < np.asarray(rec.steps)[forced])
 
 
 def test_first_forced_takes_each_episodes_first_forced_step():
     probed = {"forced": np.array([[0, 1, 1], [0, 0, 0], [1, 0, 1]], bool),
               "route": np.array([[5, 8, 9], [1, 1, 1], [2, 3, 4]]),
-              "ego_speed": np.zeros((3, 3)), "ego_accel": np.zeros((3, 3)),
-              "option": np.zeros((3, 3), int)}
+              "step": np.tile(np.arange(3), (3, 1)), "ego_speed": np.zeros((3, 3))}
     m = brakes.first_forced(probed)
     np.testing.assert_array_equal(m["case"], [0, 2])
     np.testing.assert_array_equal(m["route"], [8, 2])
+    np.testing.assert_array_equal(m["step"], [1, 0])
 
 
-def test_the_summary_names_the_braking_car_and_what_the_ego_did():
+def test_the_summary_names_the_braking_car_how_hard_and_when():
     m = {"case": np.arange(4), "route": np.array([8, 8, 9, 6]),  # north straight x2, north
-         "ego_speed": np.array([2.0, 4.0, 6.0, 8.0]),               # outer straight, east left
-         "ego_accel": np.array([-1.0, 0.5, -2.0, 1.0]),
-         "option": np.array([0, 1, 1, 0])}
-    s = brakes.summarize_moments(m)
+         "decel": np.array([4.5, 5.0, 6.0, 4.2]),                   # outer straight, east left
+         "step": np.array([10, 20, 30, 40]), "ego_speed": np.array([2.0, 4.0, 6.0, 8.0])}
+    s = brakes.summarize_moments(m, dt=0.1)
     assert s["episodes"] == 4 and s["ego_speed"] == pytest.approx(5.0)
     assert s["by_source"] == [("oncoming straight", 0.75), ("from the right left turn", 0.25)]
-    assert s["hesitating"] == pytest.approx(0.25) and s["pressing"] == pytest.approx(0.25)
-    none = brakes.summarize_moments({k: np.array([]) for k in m})
-    assert none["episodes"] == 0 and none["hesitating"] is None
+    assert s["decel"] == pytest.approx(4.75) and s["time"] == pytest.approx(2.5)
+    none = brakes.summarize_moments({k: np.array([]) for k in m}, dt=0.1)
+    assert none["episodes"] == 0 and none["decel"] is None

@@ -64,7 +64,7 @@ def test_the_section_says_met_missed_by_how_much_and_what_holds_it_back():
          "seed0": {**tg.placement(tg.failures(RECORDS), ORACLE),
                    "brakes": {"episodes": 3, "by_source": [("oncoming straight", 2 / 3),
                                                            ("from the left right turn", 1 / 3)],
-                              "hesitating": 2 / 3, "pressing": 1 / 3, "ego_speed": 7.25}},
+                              "decel": 4.84, "time": 5.2, "ego_speed": 7.25}},
          "gifs": [("target_left_turn_hybrid2_collision.gif", "left turn, seed 0: collision")]},
         {"scenario": "go_straight", "method": "hybrid2", "success": [0.85, 0.86],
          "forced_brake": [0.2, 0.2], "oracle": None, "seed0": None, "gifs": []},
@@ -79,10 +79,8 @@ def test_the_section_says_met_missed_by_how_much_and_what_holds_it_back():
     assert ("Seed 0 falls short of a safe success on 5 of these cases (collision 2, timeout 1, "
             "forced brake 2); the oracle solves 60.0 % of them safely") in text
     assert ("- Its 3 forced brakes (`evaluate.brakes`, at the first hard brake of each): the "
-            "braking car oncoming straight 66.7 %, from the left right turn 33.3 %; the ego was "
-            "slowing down under the conservative option in 66.7 % (a hesitation in the car's "
-            "path) and accelerating under the proactive one in 33.3 % (a gap taken too short), "
-            "at 7.2 m/s (median).") in text
+            "braking car oncoming straight 66.7 %, from the left right turn 33.3 %; median "
+            "deceleration 4.8 m/s², 5.2 s into the episode, the ego at 7.2 m/s.") in text
     assert "![left turn, seed 0: collision](target_left_turn_hybrid2_collision.gif)" in text
     gs = text.split("### Go straight, HybridHRL 2-layer")[1]
     assert "vs the paper's 84.7 %: **met**." in gs and "forced brake" not in gs

@@ -2,11 +2,12 @@
 
 At the first step of an episode in which a background car reacting to the ego braked harder
 than `EnvParams.hard_brake` (a forced brake), `brake_moments` records the hardest-braking
-car's route (its arm relative to the ego's and its movement) and the ego's speed,
-acceleration and active option. `summarize_moments` turns them into the shares a reader needs
-to tell a gap taken too short (the ego accelerating under the proactive option) from a
-hesitation in the car's path (the ego slowing down under the conservative option once it is
-already in the way).
+car's route (its arm relative to the ego's and its movement), its deceleration, the step and
+the ego's speed. `summarize_moments` says which cars brake for the ego, how hard, and when.
+The ego's option at that moment is not recorded: on the left turn the hard brake typically
+comes when no WAIT stopping point is reachable any more and both options drive GO's profile
+(docs/experiments.md, *Where the left-turn forced brakes come from*); what forced it was the
+decision to go, earlier.
 """
 
 from __future__ import annotations
@@ -24,13 +25,12 @@ KINDS = ("straight", "straight", "left turn", "right turn")
 
 
 def brake_probe(state, output, new_state, info) -> dict:
-    """Per step: whether it forced a brake, the hardest-braking car's route, the ego's speed
-    [m/s] and acceleration [m/s^2] in the step and the option it acted under."""
+    """Per step: whether it forced a brake, the hardest-braking car's route and deceleration
+    [m/s^2], the step's index and the ego's speed [m/s] at its start."""
     v = new_state.vehicles
     braking = jnp.where(v.ego_leader, -v.accel, -jnp.inf)
     return {"forced": info.forced_brake, "route": v.route[jnp.argmax(braking)],
-            "ego_speed": state.ego.speed, "ego_accel": info.accel,
-            "option": jnp.asarray(output.option, jnp.int32)}
+            "decel": info.induced_decel, "step": state.step, "ego_speed": state.ego.speed}
 
 
 def first_forced(probed: dict) -> dict:
@@ -51,13 +51,13 @@ def brake_moments(env, policy, params, keys):
     return rec, first_forced(probed)
 
 
-def summarize_moments(m: dict) -> dict:
-    """{episodes, by_source: [(label, share)] most common first, hesitating (share with the
-    ego slowing down under the conservative option), pressing (accelerating under the
-    proactive one), ego_speed (median, m/s)}; shares None without forced brakes."""
+def summarize_moments(m: dict, dt: float) -> dict:
+    """{episodes, by_source: [(label, share)] most common first, and the medians of the car's
+    deceleration (decel, m/s^2), the time into the episode (time, s; `dt`: the step [s]) and
+    the ego's speed (ego_speed, m/s)}; the medians None without forced brakes."""
     n = int(len(m["case"]))
     if n == 0:
-        return {"episodes": 0, "by_source": [], "hesitating": None, "pressing": None,
+        return {"episodes": 0, "by_source": [], "decel": None, "time": None,
                 "ego_speed": None}
     route = np.asarray(m["route"])
     arm = (route // ROUTES_PER_ARM - SOUTH) % NUM_ARMS
@@ -65,9 +65,8 @@ def summarize_moments(m: dict) -> dict:
                                                                   strict=True)]
     names, counts = np.unique(labels, return_counts=True)
     order = np.argsort(-counts, kind="stable")
-    accel, option = np.asarray(m["ego_accel"]), np.asarray(m["option"])
     return {"episodes": n,
             "by_source": [(str(names[i]), float(counts[i] / n)) for i in order],
-            "hesitating": float(np.mean((option == 0) & (accel < 0.0))),
-            "pressing": float(np.mean((option == 1) & (accel >= 0.0))),
+            "decel": float(np.median(m["decel"])),
+            "time": float(np.median(m["step"]) * dt),
             "ego_speed": float(np.median(m["ego_speed"]))}

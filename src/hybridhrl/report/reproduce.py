@@ -311,7 +311,8 @@ def target_entries(out: Path, plan, preset: str, episodes: int) -> list[dict]:
             fails = failures(records_dict(rec))
             entry["oracle"] = oracle_of(out, scenario, cases)
             entry["seed0"] = {**placement(fails, entry["oracle"]),
-                              "brakes": summarize_moments(moments)}
+                              "brakes": summarize_moments(moments,
+                                                          float(default_params(scenario).dt))}
             for case, kind in first_of_each_kind(fails):
                 name = f"target_{scenario}_{method}_{kind}.gif"
                 outcome = episode_gif(scenario, policy, out / name, case=case)

@@ -158,11 +158,9 @@ def target_section(entries: list[dict]) -> list[str]:
             sources = ", ".join(f"{label} {_pct(share)} %"
                                 for label, share in brakes["by_source"][:3])
             lines.append(f"- Its {brakes['episodes']} forced brakes (`evaluate.brakes`, at the "
-                         f"first hard brake of each): the braking car {sources}; the ego was "
-                         f"slowing down under the conservative option in "
-                         f"{_pct(brakes['hesitating'])} % (a hesitation in the car's path) and "
-                         f"accelerating under the proactive one in {_pct(brakes['pressing'])} % "
-                         f"(a gap taken too short), at {brakes['ego_speed']:.1f} m/s (median).")
+                         f"first hard brake of each): the braking car {sources}; median "
+                         f"deceleration {brakes['decel']:.1f} m/s², {brakes['time']:.1f} s into "
+                         f"the episode, the ego at {brakes['ego_speed']:.1f} m/s.")
         lines.append("")
         for name, caption in e.get("gifs", []):
             lines += [f"![{caption}]({name})", "", f"*{caption}.*", ""]
