@@ -50,6 +50,19 @@ def test_left_turn_goes_when_oncoming_cars_are_past():
     assert np.all(rec["option"][rec["alive"]] == PROACTIVE)
 
 
+def test_left_turn_yields_to_an_oncoming_left_turner_the_v1_rule_ignored():
+    from hybridhrl.sim.layout import LEFT_TURN, NORTH, ROUTES_PER_ARM
+
+    _, params, state = base("left_turn")
+    state = with_ego(state, 1.75, -12.0, jnp.pi / 2, 5.0)
+    # a left-turner coming down the inner oncoming lane, about as far from where the two arcs
+    # pass as the ego: arrival times there 2.2 s and 1.9 s, well inside the tuned gap
+    state = with_cars(state, [NORTH * ROUTES_PER_ARM + LEFT_TURN], [60.0], [8.0])
+    th = RuleThresholds()
+    assert int(rule_option("left_turn", state, params, th)) == CONSERVATIVE
+    assert int(rule_option("left_turn", state, params, th, turners=False)) == PROACTIVE
+
+
 def test_left_turn_waits_for_a_dense_oncoming_stream():
     _, params, state = base("left_turn")
     state = with_ego(state, 1.75, -22.0, jnp.pi / 2, 5.0)

@@ -31,7 +31,8 @@ def same_metrics(got: dict, want: dict):
 def test_the_v1_rule_gives_the_v1_metrics(scenario):
     th = RuleThresholds(**V1["v1_thresholds"])
     params = default_params(scenario, **legacy_world(scenario))
-    doc = evaluate_policy(scenario, RulePolicy(scenario, th, V1_CONTROLLER), params=params)
+    rule = RulePolicy(scenario, th, V1_CONTROLLER, turners=False)  # the v1 rule ignored them
+    doc = evaluate_policy(scenario, rule, params=params)
     same_metrics(doc["metrics"], V1[f"rule_{scenario}"])
 
 

@@ -36,7 +36,7 @@ from hybridhrl.control.pid import ControllerParams
 from hybridhrl.scenarios import go_straight as gs
 from hybridhrl.scenarios import left_turn as lt
 from hybridhrl.scenarios.base import canonical_name, layout_of
-from hybridhrl.sim.layout import ROUTES_PER_ARM, STRAIGHT_OUTER
+from hybridhrl.sim.layout import LEFT_TURN, ROUTES_PER_ARM, STRAIGHT_OUTER
 from hybridhrl.sim.vehicles import vehicle_poses
 
 ARRIVAL_ACCEL = 2.0  # [m/s^2] ego acceleration assumed when predicting its arrival time
@@ -109,25 +109,30 @@ def arrival_time(distance, v, v_max, accel=ARRIVAL_ACCEL):
     return jnp.where(d <= d1, t_ramp, t_cruise)
 
 
-def left_turn_conflicts(env_state, env_params):
-    """Arrival times at each car's conflict point, shape (N,): (t_car, t_ego, relevant)."""
+def left_turn_conflicts(env_state, env_params, turners: bool = True):
+    """Arrival times at each car's conflict point, shape (N,): (t_car, t_ego, relevant). The
+    north arm's straight cars cross the ego's turn; with `turners` its left-turners count too,
+    their conflict point where the two arcs pass (`left_turn.passing_s`)."""
     layout = layout_of(env_params)
     ego, veh = env_state.ego, env_state.vehicles
-    dist, crosses = lt.conflict_distance(layout, veh)
-    lane = jnp.where(veh.route % ROUTES_PER_ARM == STRAIGHT_OUTER, 1, 0)
+    dist, crosses = lt.conflict_distance(layout, veh, turners=turners)
+    kind = veh.route % ROUTES_PER_ARM
+    lane = jnp.where(kind == STRAIGHT_OUTER, 1, 0)
     car_front = dist - 0.5 * veh.length
     car_cleared = dist < -(0.5 * veh.length + lt.CLEARED_MARGIN)
     t_car = jnp.where(car_front > 0.0, car_front / jnp.maximum(veh.speed, MIN_SPEED), 0.0)
     s_front = options.turn_s(layout, ego) + 0.5 * env_params.ego.length
     s_conf = lt.ego_conflict_s(layout, lane)
+    if turners:
+        s_conf = jnp.where(kind == LEFT_TURN, lt.passing_s(layout), s_conf)
     ego_cleared = s_front - s_conf > env_params.ego.length + 0.5 * veh.width + lt.CLEARED_MARGIN
     t_ego = arrival_time(s_conf - s_front, ego.speed, options.turn_speed_limit(layout))
     relevant = crosses & ~car_cleared & ~ego_cleared
     return t_car, t_ego, relevant
 
 
-def left_turn_option(env_state, env_params, thresholds: RuleThresholds):
-    t_car, t_ego, relevant = left_turn_conflicts(env_state, env_params)
+def left_turn_option(env_state, env_params, thresholds: RuleThresholds, turners: bool = True):
+    t_car, t_ego, relevant = left_turn_conflicts(env_state, env_params, turners)
     safe = ~relevant | (jnp.abs(t_car - t_ego) > thresholds.lt_time_gap)
     return jnp.where(jnp.all(safe), PROACTIVE, CONSERVATIVE).astype(jnp.int32)
 
@@ -167,11 +172,12 @@ def go_straight_option(env_state, env_params, thresholds: RuleThresholds):
 
 
 def rule_option(scenario_name: str, env_state, env_params,
-                thresholds: RuleThresholds | None = None):
-    """The rule's option (int32: 0 conservative, 1 proactive) for this state, without hold."""
+                thresholds: RuleThresholds | None = None, turners: bool = True):
+    """The rule's option (int32: 0 conservative, 1 proactive) for this state, without hold;
+    `turners`: the left turn also yields to the oncoming left-turners."""
     thresholds = RuleThresholds() if thresholds is None else thresholds
     if canonical_name(scenario_name) == "left_turn":
-        return left_turn_option(env_state, env_params, thresholds)
+        return left_turn_option(env_state, env_params, thresholds, turners)
     options.check_scenario(scenario_name)
     return go_straight_option(env_state, env_params, thresholds)
 
@@ -195,13 +201,19 @@ class RulePolicy(eqx.Module):
     thresholds: RuleThresholds
     ctrl: ControllerParams
     name: str = eqx.field(static=True, default="rule")
+    # Left turn: the oncoming left-turners are conflicts too. The rule before 2026-12-21 (and
+    # the v1 rule) watched only the straight cars, and every one of its 500-case collisions
+    # was with a left-turner (docs/experiments.md, Where the left-turn forced brakes come from).
+    turners: bool = eqx.field(static=True, default=True)
 
     def __init__(self, scenario_name: str, thresholds: RuleThresholds | None = None,
-                 ctrl: ControllerParams | None = None, name: str = "rule"):
+                 ctrl: ControllerParams | None = None, name: str = "rule",
+                 turners: bool = True):
         self.scenario_name = options.check_scenario(scenario_name)
         self.thresholds = RuleThresholds() if thresholds is None else thresholds
         self.ctrl = ControllerParams() if ctrl is None else ctrl
         self.name = name
+        self.turners = bool(turners)
 
     def init(self, key, obs, env_state, env_params) -> RuleState:
         del key, obs, env_state, env_params
@@ -209,7 +221,8 @@ class RulePolicy(eqx.Module):
 
     def decide(self, policy_state: RuleState, env_state, env_params):
         """(option, new state): the rule's option with the lane-change hold applied."""
-        option = rule_option(self.scenario_name, env_state, env_params, self.thresholds)
+        option = rule_option(self.scenario_name, env_state, env_params, self.thresholds,
+                             self.turners)
         if self.scenario_name == "left_turn":
             return option, policy_state
         done = lane_change_done(env_state, env_params)
