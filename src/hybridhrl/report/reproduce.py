@@ -275,8 +275,9 @@ def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[
 
 def oracle_of(out: Path, scenario: str, cases: int) -> dict:
     """The solvability oracle on the first `cases` test cases of `scenario`, cached in
-    DIR/oracle_<scenario>.json: it depends on the world and the cases only, which the
-    manifest pins."""
+    DIR/oracle_<scenario>.json: it depends on the world and the cases, which the manifest
+    pins, and on the rule's code (its threshold grid is among the members): delete the file
+    after changing the rule."""
     path = out / f"oracle_{scenario}.json"
     if path.is_file():
         doc = json.loads(path.read_text(encoding="utf-8"))
