@@ -58,3 +58,18 @@ def test_the_summary_names_the_braking_car_how_hard_and_when():
     assert s["decel"] == pytest.approx(4.75) and s["time"] == pytest.approx(2.5)
     none = brakes.summarize_moments({k: np.array([]) for k in m}, dt=0.1)
     assert none["episodes"] == 0 and none["decel"] is None
+
+
+def test_the_oracle_prints_a_policys_forced_brakes():
+    from hybridhrl.evaluate.oracle import format_oracle
+
+    res = {"scenario": "left_turn", "episodes": 10, "members": 3, "solvable": 1.0,
+           "solvable_safely": 0.9, "switch_only_safely": 0.9, "hard_share": None,
+           "best_single": {"member": "go at 0", "success": 1.0, "safe_success": 0.8},
+           "unsolved_cases": [], "unsafe_cases": [4],
+           "policy": {"success": 0.9, "safe_success": 0.7, "failures_solvable_safely": 1.0,
+                      "safe_success_where_unsolvable": 0.0, "union_solvable_safely": 0.9,
+                      "brakes": {"episodes": 2, "by_source": [("oncoming straight", 1.0)],
+                                 "decel": 4.9, "time": 6.0, "ego_speed": 8.5}}}
+    assert ("  its 2 forced brakes: oncoming straight 100.0 %; median 4.9 m/s², 6.0 s into the "
+            "episode, ego at 8.5 m/s") in format_oracle(res, "lt")

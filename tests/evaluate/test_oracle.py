@@ -110,6 +110,7 @@ def test_solvability_reports_fractions_cases_and_places_a_member_policy():
     assert v["union_solvable_safely"] == res["solvable_safely"]
     assert v["safe_success_where_unsolvable"] in (None, 0.0)
     assert v["safe_success"] <= v["success"]
+    assert 0 <= v["brakes"]["episodes"] <= 12  # its forced brakes taken apart
     text = oracle.format_oracle(res, "my-rule")
     assert text.startswith("go_straight: 12 cases, 4 oracle members")
     assert "own lane blocked" in text and "  my-rule: success" in text

@@ -34,8 +34,9 @@ from hybridhrl.control.options import CONSERVATIVE, PROACTIVE, option_action
 from hybridhrl.control.pid import ControllerParams
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.rewards import SUCCESS
+from hybridhrl.evaluate.brakes import brake_moments, summarize_moments
 from hybridhrl.evaluate.policies import env_for
-from hybridhrl.evaluate.rollout import as_dynamic, case_keys, episode_batch, rollout
+from hybridhrl.evaluate.rollout import as_dynamic, case_keys, episode_batch
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 from hybridhrl.evaluate.tune import GRIDS, grid_points
 from hybridhrl.scenarios.base import canonical_name
@@ -175,15 +176,17 @@ def solvability(scenario: str, params=None, *, episodes: int = NUM_TEST_CASES,
 
 
 def _place(env, policy, params, keys, solved_safely) -> dict:
-    """Where `policy`'s failures lie relative to the family's safe solutions."""
-    rec, _ = rollout(env, policy, params, keys)
+    """Where `policy`'s failures lie relative to the family's safe solutions, and its forced
+    brakes taken apart (`evaluate.brakes`)."""
+    rec, moments = brake_moments(env, policy, params, keys)
     won = np.asarray(rec.outcome) == SUCCESS
     safe = won & ~np.asarray(rec.forced_brake)
     share = lambda mask, where: float(mask[where].mean()) if where.any() else None  # noqa: E731
     return {"success": float(won.mean()), "safe_success": float(safe.mean()),
             "failures_solvable_safely": share(solved_safely, ~safe),
             "safe_success_where_unsolvable": share(safe, ~solved_safely),
-            "union_solvable_safely": float((safe | solved_safely).mean())}
+            "union_solvable_safely": float((safe | solved_safely).mean()),
+            "brakes": summarize_moments(moments, float(params.dt))}
 
 
 def format_oracle(res: dict, policy_label: str | None = None) -> str:
@@ -210,6 +213,12 @@ def format_oracle(res: dict, policy_label: str | None = None) -> str:
                      f"success {pct(v['safe_success'])}; of its unsafe or failed cases the "
                      f"oracle solves safely {pct(v['failures_solvable_safely'])}; safe success "
                      f"where the oracle has none {pct(v['safe_success_where_unsolvable'])}")
+        b = v.get("brakes")
+        if b and b["episodes"]:
+            lines.append(f"  its {b['episodes']} forced brakes: "
+                         + ", ".join(f"{label} {pct(x)}" for label, x in b["by_source"][:3])
+                         + f"; median {b['decel']:.1f} m/s², {b['time']:.1f} s into the "
+                         f"episode, ego at {b['ego_speed']:.1f} m/s")
     if res["unsolved_cases"] or res["unsafe_cases"]:
         lines.append("  render a case: hybridhrl render --scenario "
                      f"{res['scenario'].replace('_', '-')} --policy rule --case I")
