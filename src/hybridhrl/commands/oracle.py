@@ -5,7 +5,8 @@
 Runs the privileged go-at-step-k family and the rule's whole threshold grid on the test
 cases (`hybridhrl.evaluate.oracle`): the share of cases some member solves, and solves without
 forcing a background car into a hard brake, and the indices of the cases none solves (render
-one with `hybridhrl render --case I`). With `--policy`, also where that policy's failures lie.
+one with `hybridhrl render --case I`). With `--policy`, also where that policy's failures lie
+and its forced brakes taken apart (which car braked, how hard, when: `evaluate.brakes`).
 """
 
 from __future__ import annotations
