@@ -78,8 +78,9 @@ def test_the_section_says_met_missed_by_how_much_and_what_holds_it_back():
     assert "holds the target out of reach" in text  # 66.7 % < 98.8 %
     assert ("Seed 0 falls short of a safe success on 5 of these cases (collision 2, timeout 1, "
             "forced brake 2); the oracle solves 60.0 % of them safely") in text
-    assert ("- Its 3 forced brakes (`evaluate.brakes`, at the first hard brake of each): the "
-            "braking car oncoming straight 66.7 %, from the left right turn 33.3 %; median "
+    assert ("- Its 3 episodes with a forced brake (failed ones included; `evaluate.brakes`, at "
+            "the first hard brake of each): the braking car oncoming straight 66.7 %, from the "
+            "left right turn 33.3 %; median "
             "deceleration 4.8 m/s², 5.2 s into the episode, the ego at 7.2 m/s.") in text
     assert "![left turn, seed 0: collision](target_left_turn_hybrid2_collision.gif)" in text
     gs = text.split("### Go straight, HybridHRL 2-layer")[1]

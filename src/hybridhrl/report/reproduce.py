@@ -319,8 +319,8 @@ def target_entries(out: Path, plan, preset: str, episodes: int) -> list[dict]:
                 outcome = episode_gif(scenario, policy, out / name, case=case)
                 caption = (f"{scenario.replace('_', ' ')}, {LABELS[method]}, seed 0, test "
                            f"case {case}: {kind.replace('_', ' ')}")
-                if outcome != kind:  # a forced brake: the episode itself may succeed
-                    caption += f" (the episode ends in {outcome.replace('_', ' ')})"
+                if outcome.replace("-", "_") != kind:  # a forced brake: the episode may
+                    caption += f" (the episode ends in {outcome.replace('_', ' ')})"  # succeed
                 entry["gifs"].append((name, caption))
         entries.append(entry)
     return entries

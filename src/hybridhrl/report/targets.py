@@ -157,8 +157,10 @@ def target_section(entries: list[dict]) -> list[str]:
         if brakes and brakes["episodes"]:
             sources = ", ".join(f"{label} {_pct(share)} %"
                                 for label, share in brakes["by_source"][:3])
-            lines.append(f"- Its {brakes['episodes']} forced brakes (`evaluate.brakes`, at the "
-                         f"first hard brake of each): the braking car {sources}; median "
+            n = brakes["episodes"]
+            lines.append(f"- Its {n} episode{'s' if n > 1 else ''} with a forced brake (failed "
+                         "ones included; `evaluate.brakes`, at the first hard brake of each): "
+                         f"the braking car {sources}; median "
                          f"deceleration {brakes['decel']:.1f} m/s², {brakes['time']:.1f} s into "
                          f"the episode, the ego at {brakes['ego_speed']:.1f} m/s.")
         lines.append("")
