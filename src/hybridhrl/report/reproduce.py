@@ -383,8 +383,8 @@ def efficiency_section(out: Path, plan) -> list[str]:
             o = means.get((scenario, other))
             if o is None:
                 continue
-            verdict = "fewer" if m < o else "not fewer"
-            lines.append(f"- {scenario}: {method} needs {verdict} episodes than {other} "
+            verdict = "needs fewer" if m < o else "does not need fewer"
+            lines.append(f"- {scenario}: {method} {verdict} episodes than {other} "
                          f"({m:.0f} vs {o:.0f}; paper: fewer).")
     return lines
 
