@@ -42,10 +42,15 @@ def test_first_forced_takes_each_episodes_first_forced_step():
     probed = {"forced": np.array([[0, 1, 1], [0, 0, 0], [1, 0, 1]], bool),
               "route": np.array([[5, 8, 9], [1, 1, 1], [2, 3, 4]]),
               "step": np.tile(np.arange(3), (3, 1)), "ego_speed": np.zeros((3, 3))}
-    m = brakes.first_forced(probed)
+    alive = np.ones((3, 3), bool)
+    m = brakes.first_forced(probed, alive)
     np.testing.assert_array_equal(m["case"], [0, 2])
     np.testing.assert_array_equal(m["route"], [8, 2])
     np.testing.assert_array_equal(m["step"], [1, 0])
+    # a "forced brake" after an episode's end (a frozen scene stepped again) is not one
+    alive[0, 1:] = False
+    m = brakes.first_forced(probed, alive)
+    np.testing.assert_array_equal(m["case"], [2])
 
 
 def test_the_summary_names_the_braking_car_how_hard_and_when():

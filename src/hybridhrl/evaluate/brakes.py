@@ -33,10 +33,10 @@ def brake_probe(state, output, new_state, info) -> dict:
             "decel": info.induced_decel, "step": state.step, "ego_speed": state.ego.speed}
 
 
-def first_forced(probed: dict) -> dict:
-    """The probe's values at each episode's first forced-brake step, as numpy arrays over the
-    episodes that have one, plus `case` (their indices)."""
-    forced = np.asarray(probed["forced"])  # (E, T)
+def first_forced(probed: dict, alive) -> dict:
+    """The probe's values at each episode's first forced-brake step while it ran (`alive`
+    (E, T)), as numpy arrays over the episodes that have one, plus `case` (their indices)."""
+    forced = np.asarray(probed["forced"]) & np.asarray(alive)  # (E, T)
     has = forced.any(axis=1)
     step = forced.argmax(axis=1)[has]
     cases = np.flatnonzero(has)
@@ -47,8 +47,8 @@ def first_forced(probed: dict) -> dict:
 
 def brake_moments(env, policy, params, keys):
     """(EpisodeRecord (E,), first_forced moments) of `policy` on the episodes of `keys`."""
-    rec, probed = probe_rollout(env, policy, params, keys, brake_probe)
-    return rec, first_forced(probed)
+    rec, probed, alive = probe_rollout(env, policy, params, keys, brake_probe)
+    return rec, first_forced(probed, alive)
 
 
 def summarize_moments(m: dict, dt: float) -> dict:

@@ -121,16 +121,16 @@ def record_step(rec: EpisodeRecord, info, reward, option, ended, params) -> Epis
 
 
 def _episode(env, policy, params, num_steps: int, trajectory: bool, key, probe=None):
-    """(EpisodeRecord, Trajectory or None, per-step probe output or None) of one episode;
-    `probe(state, output, new_state, info)` -> pytree, recorded at every step (its values
-    after the episode's end repeat the last step's)."""
+    """(EpisodeRecord, Trajectory or None, (per-step probe output, alive (T,)) or None) of
+    one episode; `probe(state, output, new_state, info)` -> pytree, recorded at every step
+    (`alive`: the episode had not ended before the step; later outputs mean nothing)."""
     k_reset, k_init, k_run = case_split(key)
     obs, state = env.reset(k_reset, params)
     pstate = policy.init(k_init, obs, state, params)
     rec = start_record(state.task)
 
     def body(carry, t):
-        (obs, state, pstate, rec, done), last = carry
+        obs, state, pstate, rec, done = carry
         k_act, k_step = step_keys(k_run, t)
         out, pstate_new = policy.act(k_act, pstate, obs, state, params)
         obs_new, state_new, reward, term, trunc, info = env.step(k_step, state, out.action,
@@ -138,29 +138,18 @@ def _episode(env, policy, params, num_steps: int, trajectory: bool, key, probe=N
         ended = term | trunc
         rec_new = record_step(rec, info, reward, out.option, ended, params)
         carry_new = (obs_new, state_new, pstate_new, rec_new, done | ended)
-        carry_out = _freeze(done, carry[0], carry_new)
+        carry_out = _freeze(done, carry, carry_new)
         trace = None
         if trajectory:
             e = carry_out[1].ego
             trace = Trajectory(x=e.x, y=e.y, heading=e.heading, speed=e.speed,
                                option=jnp.where(done, -1, out.option),
                                waypoint=jnp.where(done, -1, out.waypoint), alive=~done)
-        probed = None if probe is None else _freeze(done, last, probe(state, out, state_new,
-                                                                      info))
-        return (carry_out, probed), (trace, probed)
+        probed = None if probe is None else (probe(state, out, state_new, info), ~done)
+        return carry_out, (trace, probed)
 
     carry = (obs, state, pstate, rec, jnp.array(False))
-    last = None
-    if probe is not None:  # zeros in the probe's shapes (abstract evaluation, no compute)
-        def probe_of_a_step(k, pstate, obs, state):
-            out, _ = policy.act(k, pstate, obs, state, params)
-            _, new_state, _, _, _, info = env.step(k, state, out.action, params)
-            return probe(state, out, new_state, info)
-
-        shapes = jax.eval_shape(probe_of_a_step, k_init, pstate, obs, state)
-        last = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
-    ((_, _, _, rec, _), _), (trace, probed) = jax.lax.scan(body, (carry, last),
-                                                           jnp.arange(num_steps))
+    (_, _, _, rec, _), (trace, probed) = jax.lax.scan(body, carry, jnp.arange(num_steps))
     return rec, trace, probed
 
 
@@ -207,10 +196,11 @@ def rollout(env, policy, params, keys, *, trajectory: bool = False, chunk: int |
 def probe_rollout(env, policy, params, keys, probe, *, chunk: int | None = None):
     """`rollout` that also records `probe(state, output, new_state, info)` (a pure function
     of one scene's step returning a pytree of arrays; module-level, so that it compiles once)
-    at every step: returns (EpisodeRecord (E,), probe outputs (E, T, ...)); after an
-    episode's end the outputs repeat its last step's."""
-    rec, _, probed = _chunked(env, policy, params, keys, False, probe, chunk, None)
-    return rec, probed
+    at every step: returns (EpisodeRecord (E,), probe outputs (E, T, ...), alive (E, T):
+    whether the episode was still running at the step; outputs where it is False mean
+    nothing)."""
+    rec, _, (probed, alive) = _chunked(env, policy, params, keys, False, probe, chunk, None)
+    return rec, probed, alive
 
 
 def _chunked(env, policy, params, keys, trajectory, probe, chunk, progress):

@@ -306,14 +306,13 @@ def target_entries(out: Path, plan, preset: str, episodes: int) -> list[dict]:
                  "gifs": []}
         if missed(scenario, method, metrics):
             policy = source(scenario, method)
-            loaded = load_policy(policy, scenario)
-            rec, moments = brake_moments(env_for(scenario, loaded), loaded,
-                                         default_params(scenario), case_keys(episodes=cases))
+            loaded, params = load_policy(policy, scenario), default_params(scenario)
+            rec, moments = brake_moments(env_for(scenario, loaded), loaded, params,
+                                         case_keys(episodes=cases))
             fails = failures(records_dict(rec))
             entry["oracle"] = oracle_of(out, scenario, cases)
             entry["seed0"] = {**placement(fails, entry["oracle"]),
-                              "brakes": summarize_moments(moments,
-                                                          float(default_params(scenario).dt))}
+                              "brakes": summarize_moments(moments, float(params.dt))}
             for case, kind in first_of_each_kind(fails):
                 name = f"target_{scenario}_{method}_{kind}.gif"
                 outcome = episode_gif(scenario, policy, out / name, case=case)
