@@ -105,11 +105,17 @@ def member_outcomes(env, policies, params, keys, *, progress=None):
 def family(scenario: str, switch_steps, grid: dict | None = None):
     """The oracle's members: (label, policy) for every switch step and rule grid point."""
     name = canonical_name(scenario)
-    switch = [(f"switch@{k}", SwitchAt(name, jnp.int32(k))) for k in switch_steps]
-    rule = [(f"rule{point}", RulePolicy(name, as_dynamic(dataclasses.replace(
-        RuleThresholds(), **point)))) for point in grid_points(GRIDS[name] if grid is None
-                                                              else grid)]
+    switch = [(f"go at step {k}", SwitchAt(name, jnp.int32(k))) for k in switch_steps]
+    points = grid_points(GRIDS[name] if grid is None else grid)
+    rule = [(rule_label(p), RulePolicy(name, as_dynamic(dataclasses.replace(RuleThresholds(),
+                                                                            **p))))
+            for p in points]
     return switch, rule
+
+
+def rule_label(point: dict) -> str:
+    """How the oracle names the rule at a grid point: rule(lt_time_gap=3.2)."""
+    return f"rule({', '.join(f'{k}={v:g}' for k, v in point.items())})"
 
 
 def oracle_rollouts(scenario: str, params=None, switch_steps=None, grid: dict | None = None,
