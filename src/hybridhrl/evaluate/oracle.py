@@ -106,10 +106,12 @@ def family(scenario: str, switch_steps, grid: dict | None = None):
     """The oracle's members: (label, policy) for every switch step and rule grid point."""
     name = canonical_name(scenario)
     switch = [(f"go at step {k}", SwitchAt(name, jnp.int32(k))) for k in switch_steps]
-    points = grid_points(GRIDS[name] if grid is None else grid)
-    rule = [(rule_label(p), RulePolicy(name, as_dynamic(dataclasses.replace(RuleThresholds(),
-                                                                            **p))))
-            for p in points]
+
+    def rule_at(point):
+        return RulePolicy(name, as_dynamic(dataclasses.replace(RuleThresholds(), **point)))
+
+    rule = [(rule_label(p), rule_at(p)) for p in grid_points(GRIDS[name] if grid is None
+                                                              else grid)]
     return switch, rule
 
 
