@@ -52,6 +52,8 @@ def test_a_tiny_reproduction_writes_its_tables_figures_and_manifest(done):
     assert "**Table II: go straight**" in text and "| HybridHRL 3-layer | 1 |" in text
     assert "| paper: HybridHRL 3-layer | - |" in text
     assert "fewer than 5 seeds" in text and "veh/h/lane" in text
+    assert "The world's parameters" in text and "| `traffic.idm.max_decel` | 8 |" in text
+    assert "| runs to do (2) |" in text and "| figures and GIFs |" in text
     for fig in ("fig_comparison.png", "fig_lc_example.png", "fig_flow_gs.png",
                 "episode_gs_rule.gif", "episode_gs_hybrid3.gif"):
         assert (out / fig).stat().st_size > 1000, fig

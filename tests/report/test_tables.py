@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from hybridhrl.report.tables import beats_baselines, cell, comparisons, scenario_table
+from hybridhrl.report.tables import (
+    beats_baselines,
+    cell,
+    comparisons,
+    scenario_table,
+    world_table,
+)
 
 
 def _metrics(success, collision=0.0):
@@ -42,3 +48,13 @@ def test_orderings_say_whether_they_agree_with_the_paper():
     line = beats_baselines("go_straight", {"rule": _metrics([0.95]),
                                            "hybrid3": _metrics([0.9, 0.97])})
     assert line == ["- P(HybridHRL 3-layer > rule) = 0.50."]
+
+
+def test_the_worlds_parameters_are_one_row_each_with_a_column_per_scenario():
+    world = {"left_turn": {".dt": 0.1, ".traffic.idm.max_decel": 8.0},
+             "go_straight": {".dt": 0.1, ".scene.density": 12.5}}
+    lines = world_table(world)
+    assert lines[0].startswith("<details>") and lines[-1] == "</details>"
+    assert lines[2] == "| parameter | left turn | go straight |"
+    assert lines[4:7] == ["| `dt` | 0.1 | 0.1 |", "| `traffic.idm.max_decel` | 8 | - |",
+                          "| `scene.density` | - | 12.5 |"]

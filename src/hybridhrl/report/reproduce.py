@@ -50,7 +50,7 @@ from hybridhrl.report.plan import (
     headline_method,
     make_plan,
 )
-from hybridhrl.report.tables import beats_baselines, comparisons, scenario_table
+from hybridhrl.report.tables import beats_baselines, comparisons, scenario_table, world_table
 from hybridhrl.report.targets import (
     TARGETS,
     failures,
@@ -403,6 +403,7 @@ def write_report(out: Path, plan, info: dict) -> Path:
                           f"{info['flow'][s]:.0f} veh/h/lane" for s, d in info["density"].items())
               + ". *Forced brake*: episodes in which a background car braked harder than "
               "4 m/s² for the ego; *safe success*: success without one (not in the paper).", ""]
+    lines += world_table(info["world"]) + [""]
     for scenario in SCENARIOS:
         runs = [r for r in plan if r.scenario == scenario]
         if not runs:
@@ -419,6 +420,9 @@ def write_report(out: Path, plan, info: dict) -> Path:
     for r in plan:
         lines.append(f"| {r.scenario} / {r.label} | {r.seeds if r.trains else '-'} | "
                      f"{wall_of(out / r.folder, r):.0f} |")
+    lines += ["", "This call, part by part (the runs it had to do, then the report; cached "
+              "oracle and SUMO results are reused):", "", "| part | wall [s] |", "|---|---:|"]
+    lines += [f"| {part} | {seconds:.0f} |" for part, seconds in info["parts"].items()]
     lines += ["", f"Total for this call: {info['wall']:.0f} s.", ""]
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines))
@@ -471,15 +475,28 @@ def reproduce(preset: str, out, *, seeds: int | None = None, episodes: int = NUM
                              "see the --out folder at the same path)")
         told(run, True)
 
-    backend(jobs, functools.partial(execute, episodes=episodes), finished)
+    parts = {}
+
+    def timed(part: str, fn, *args):
+        start = time.perf_counter()
+        value = fn(*args)
+        parts[part] = time.perf_counter() - start
+        return value
+
+    timed(f"runs to do ({len(jobs)})", backend, jobs,
+          functools.partial(execute, episodes=episodes), finished)
     info = {
         "preset": preset, "seeds": plan[0].seeds, "episodes": episodes, "commit": _commit(),
         "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "density": {s: float(default_params(s).scene.density) for s in scenarios},
-        "flow": {s: measured_flow(s, episodes=min(200, episodes)) for s in scenarios},
-        "figures": write_figures(out, plan, out, episodes),
-        "targets": target_entries(out, plan, preset, episodes),
-        "transfer": sumo_transfer(out, plan, preset, episodes),
+        "world": {s: wanted["world"][s] for s in scenarios},
+        "flow": timed("measured flow", lambda: {s: measured_flow(s, episodes=min(200, episodes))
+                                                for s in scenarios}),
+        "figures": timed("figures and GIFs", write_figures, out, plan, out, episodes),
+        "targets": timed("targets (oracle, failures rendered)", target_entries, out, plan,
+                         preset, episodes),
+        "transfer": timed("SUMO transfer", sumo_transfer, out, plan, preset, episodes),
+        "parts": parts,
     }
     info["wall"] = time.perf_counter() - t0
     return write_report(out, plan, info)

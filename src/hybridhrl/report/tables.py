@@ -87,3 +87,19 @@ def beats_baselines(scenario: str, results: dict) -> list[str]:
         p = probability_better(results[best]["success"], results[other]["success"])
         out.append(f"P({LABELS[best]} > {LABELS[other]}) = {p:.2f}")
     return ["- " + "; ".join(out) + "."] if out else []
+
+
+def world_table(world: dict) -> list[str]:
+    """Markdown of every default parameter of the world (`world`: {scenario: {path: value}},
+    the reproduction's manifest), one column per scenario, folded in a <details> block; a
+    parameter a scenario lacks shows '-'."""
+    scenarios = list(world)
+    paths = list(dict.fromkeys(p for s in scenarios for p in world[s]))
+    head = "| parameter | " + " | ".join(s.replace("_", " ") for s in scenarios) + " |"
+    lines = ["<details><summary>The world's parameters (every default of "
+             "<code>default_params</code>)</summary>", "", head,
+             "|---|" + "---:|" * len(scenarios)]
+    for p in paths:
+        cells = ["-" if p not in world[s] else f"{world[s][p]:g}" for s in scenarios]
+        lines.append(f"| `{p.lstrip('.')}` | " + " | ".join(cells) + " |")
+    return lines + ["", "</details>"]
