@@ -28,3 +28,20 @@ def layout():
     from hybridhrl.sim.layout import make_layout
 
     return make_layout(3.5, 80.0, 1.0)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def private_compilation_cache(tmp_path_factory):
+    """Code under test that turns on JAX's persistent compilation cache (reproduce, evaluate)
+    writes it under this session's temporary folder, not the user's ~/.cache: a test run
+    leaves the home folder as it found it, and every run compiles from cold, as CI does. The
+    variable is inherited by the worker processes the reproduction tests start."""
+    from hybridhrl.evaluate.harness import CACHE_ENV
+
+    before = os.environ.get(CACHE_ENV)
+    os.environ[CACHE_ENV] = str(tmp_path_factory.mktemp("jax-cache"))
+    yield
+    if before is None:
+        os.environ.pop(CACHE_ENV, None)
+    else:
+        os.environ[CACHE_ENV] = before
