@@ -33,13 +33,18 @@ def layout():
 @pytest.fixture(scope="session", autouse=True)
 def private_compilation_cache(tmp_path_factory):
     """Code under test that turns on JAX's persistent compilation cache (reproduce, evaluate)
-    writes it under this session's temporary folder, not the user's ~/.cache: a test run
-    leaves the home folder as it found it, and every run compiles from cold, as CI does. The
-    variable is inherited by the worker processes the reproduction tests start."""
+    writes it under this test session's temporary folder, not the user's ~/.cache: a test run
+    leaves the home folder as it found it and starts from cold, as CI does. Under xdist the
+    workers share one folder (the session's, above each worker's own), so a program one worker
+    compiled is not compiled again by the other; the variable is inherited by the processes the
+    reproduction tests start."""
     from hybridhrl.evaluate.harness import CACHE_ENV
 
+    base = tmp_path_factory.getbasetemp()
+    where = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "jax-cache"
+    where.mkdir(exist_ok=True)
     before = os.environ.get(CACHE_ENV)
-    os.environ[CACHE_ENV] = str(tmp_path_factory.mktemp("jax-cache"))
+    os.environ[CACHE_ENV] = str(where)
     yield
     if before is None:
         os.environ.pop(CACHE_ENV, None)
