@@ -43,10 +43,6 @@ def private_compilation_cache(tmp_path_factory):
     base = tmp_path_factory.getbasetemp()
     where = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "jax-cache"
     where.mkdir(exist_ok=True)
-    before = os.environ.get(CACHE_ENV)
-    os.environ[CACHE_ENV] = str(where)
-    yield
-    if before is None:
-        os.environ.pop(CACHE_ENV, None)
-    else:
-        os.environ[CACHE_ENV] = before
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(CACHE_ENV, str(where))
+        yield

@@ -485,11 +485,12 @@ def reproduce(preset: str, out, *, seeds: int | None = None, episodes: int = NUM
 
     timed(f"runs to do ({len(jobs)})", backend, jobs,
           functools.partial(execute, episodes=episodes), finished)
+    world = {s: wanted["world"][s] for s in scenarios}
     info = {
         "preset": preset, "seeds": plan[0].seeds, "episodes": episodes, "commit": _commit(),
         "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-        "density": {s: float(default_params(s).scene.density) for s in scenarios},
-        "world": {s: wanted["world"][s] for s in scenarios},
+        "world": world,
+        "density": {s: world[s][".scene.density"] for s in scenarios},
         "flow": timed("measured flow", lambda: {s: measured_flow(s, episodes=min(200, episodes))
                                                 for s in scenarios}),
         "figures": timed("figures and GIFs", write_figures, out, plan, out, episodes),
