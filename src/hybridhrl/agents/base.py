@@ -7,7 +7,9 @@ A policy is an object with two pure methods (jit- and vmap-able over one scene):
 
 `out` is a `PolicyOutput`. Scripted policies may read the privileged `env_state`; learned
 policies read only `obs`. `policy_state` is any pytree (an empty tuple when unused), e.g. the
-option currently held, or a controller's integrator.
+option currently held, or a controller's integrator. A planning policy also has
+`plan(key, policy_state, obs, env_state, env_params) -> policy_state` and a static
+`decision_every`; every rollout steps a policy through `policy_step`, which plans when due.
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ from typing import Any, Protocol
 
 import equinox as eqx
 import jax.numpy as jnp
+
+from hybridhrl._policy_step import PLAN_SALT, plans, policy_step  # noqa: F401 (re-exported)
 
 NO_OPTION = -1
 
@@ -42,3 +46,4 @@ class Policy(Protocol):
     def init(self, key, obs, env_state, env_params) -> Any: ...
 
     def act(self, key, policy_state, obs, env_state, env_params) -> tuple[PolicyOutput, Any]: ...
+

@@ -33,6 +33,7 @@ except ImportError:  # pragma: no cover - exercised only without the extra
     Image = ImageDraw = ImageFont = None
 
 from hybridhrl._checks import check_range
+from hybridhrl._policy_step import policy_step
 from hybridhrl.control.options import OPTION_NAMES
 from hybridhrl.env.rewards import OUTCOMES
 from hybridhrl.scenarios.base import canonical_name, layout_of
@@ -371,14 +372,14 @@ def rollout_frames(env, params, key, policy, max_steps: int, *,
     check_range("rollout_frames", "max_steps", max_steps, 0)
     key_reset, key_init, key_run = jax.random.split(key, 3)
     obs, state = _jit_reset(env, key_reset, params)
-    act = eqx.filter_jit(policy.act)
+    act = eqx.filter_jit(lambda t, *a: policy_step(policy, t, *a))  # plans when due
     policy_state = eqx.filter_jit(policy.init)(key_init, obs, state, params)
     frames = [render_frame(env, state, params, caption="start", view=view)]
     outcome = "running"
     for t in range(int(max_steps)):
         # The key scheme of `evaluate.rollout`: a test case's key renders that very episode.
         key_act, key_step = jax.random.split(jax.random.fold_in(key_run, t))
-        out, policy_state = act(key_act, policy_state, obs, state, params)
+        out, policy_state = act(jnp.int32(t), key_act, policy_state, obs, state, params)
         action = jnp.asarray(out.action, jnp.float32)
         obs, state, _, terminated, truncated, info = _jit_step(env, key_step, state, action,
                                                                params)

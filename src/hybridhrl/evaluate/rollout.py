@@ -14,6 +14,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from hybridhrl._policy_step import policy_step
 from hybridhrl.env.observation import TTC_MAX
 from hybridhrl.env.rewards import (
     COLLISION,
@@ -132,7 +133,7 @@ def _episode(env, policy, params, num_steps: int, trajectory: bool, key, probe=N
     def body(carry, t):
         obs, state, pstate, rec, done = carry
         k_act, k_step = step_keys(k_run, t)
-        out, pstate_new = policy.act(k_act, pstate, obs, state, params)
+        out, pstate_new = policy_step(policy, t, k_act, pstate, obs, state, params)
         obs_new, state_new, reward, term, trunc, info = env.step(k_step, state, out.action,
                                                                  params)
         ended = term | trunc

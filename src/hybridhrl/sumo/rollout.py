@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hybridhrl._policy_step import policy_step
 from hybridhrl.env import events
 from hybridhrl.env.rewards import default_reward
 from hybridhrl.env.state import EnvState
@@ -114,7 +115,7 @@ def sumo_step(env, policy, p, ego, packed, task, t, carry, k_run, first):
     ended = (term | trunc) & ~first
     stepped = record_step(rec, info, default_reward(info, p.reward), option, ended, p)
     rec = jax.tree_util.tree_map(lambda a, b: jnp.where(first, a, b), rec, stepped)
-    out, pstate = policy.act(k_act, pstate, obs, st, p)
+    out, pstate = policy_step(policy, t, k_act, pstate, obs, st, p)
     ego_next = step_bicycle(ego, out.action[0], out.action[1], p.ego, p.dt)
     host = jnp.stack([ego_next.x, ego_next.y, ego_next.heading, ego_next.speed,
                       ended.astype(jnp.float32), out.option.astype(jnp.float32)])
