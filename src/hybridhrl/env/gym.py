@@ -31,6 +31,10 @@ Actions are checked at the boundary (`check_actions`): anything but real numbers
 action space's shape and range (NaN, inf, booleans, complex numbers, strings, None, dicts,
 object or ragged arrays) raises ValueError naming the problem.
 
+Pickling: both envs pickle with the standard library's `pickle` (the key chain, the scene
+and the settings; the compiled functions are built again on load), so an unpickled env steps
+on exactly as the original would.
+
 Processes: `gymnasium.vector.AsyncVectorEnv(..., context="spawn")` or `"forkserver"` work.
 A process forked after JAX started (`context="fork"`, Linux's default start method before
 Python 3.14) would deadlock in JAX, so an env made there builds without touching JAX and its
@@ -50,21 +54,20 @@ import jax.numpy as jnp
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from hybridhrl.control.options import CONSERVATIVE, option_action
-from hybridhrl.control.pid import ControllerParams
-from hybridhrl.control.waypoints import (
-    WaypointGrid,
-    num_waypoints,
-    waypoint_action,
-    waypoint_targets,
-)
 from hybridhrl.env.env import IntersectionEnv
+from hybridhrl.env.levels import (
+    ACTION_LEVELS,
+    OBS_BOUND,
+    ActionLevel,
+    check_level,
+    clip_observation,
+)
 from hybridhrl.env.params import EnvConfig, default_params
 from hybridhrl.env.rewards import hybrid_reward
 from hybridhrl.env.wrappers import reset_where_done
 
-ACTION_LEVELS = ("continuous", "discrete", "behavior", "waypoint")
-OBS_BOUND = 10.0
+__all__ = ["ACTION_LEVELS", "ENV_IDS", "FORK_MESSAGE", "OBS_BOUND", "HybridHRLEnv",
+           "HybridHRLVectorEnv", "check_actions", "register_envs"]
 ACTION_TOLERANCE = 1e-6  # continuous actions may exceed [-1, 1] by this much (float rounding)
 _INFO_FLOAT_KEYS = ("jerk_long", "jerk_lat", "lane_deviation", "min_ttc", "speed", "accel",
                     "steer", "induced_decel")
@@ -191,36 +194,38 @@ class _Core:
 
     def __init__(self, scenario, action_level, max_vehicles, observation, throttle_bins,
                  steering_bins, waypoint_grid, params_overrides):
-        if action_level not in ACTION_LEVELS:
-            raise ValueError(f"action_level = {action_level!r} is not allowed; choose one of "
-                             f"{list(ACTION_LEVELS)}")
-        for name, bins in (("throttle_bins", throttle_bins), ("steering_bins", steering_bins)):
-            if not isinstance(bins, int) or bins < 2:
-                raise ValueError(f"{name} = {bins!r} must be an integer >= 2")
+        check_level(action_level, throttle_bins, steering_bins)
         # Up to the spaces nothing here touches JAX (a forked child may build the env).
         self.env = IntersectionEnv(EnvConfig(scenario=scenario, max_vehicles=max_vehicles,
                                              observation=observation))
         self.scenario = self.env.config.scenario
         self.params = default_params(self.scenario, **params_overrides)
         self.level = action_level
-        self.num_throttle, self.num_steering = throttle_bins, steering_bins
-        self.grid = None
-        self.ctrl = None
-        if action_level in ("behavior", "waypoint"):
-            self.ctrl = ControllerParams()
-        if action_level == "waypoint":
-            self.grid = waypoint_grid or WaypointGrid()
-            self.num_waypoints = num_waypoints(self.grid)
+        self.action_level = ActionLevel(self.scenario, action_level, throttle_bins,
+                                        steering_bins, waypoint_grid or None)
+        self._build()
+
+    _COMPILED = ("reset_fn", "step_fn", "v_reset_fn", "v_step_fn")
+
+    def _build(self) -> None:
+        """The jitted functions (none in a process forked after JAX started)."""
         self.forked = _forked_after_jax
         if self.forked:
             return  # JAX would deadlock here; `usable()` raises at the first reset/step
-        self.throttle_values = jnp.linspace(-1.0, 1.0, throttle_bins)
-        self.steering_values = jnp.linspace(-1.0, 1.0, steering_bins)
         self.reset_fn = jax.jit(self._reset)
         self.step_fn = jax.jit(self._step)
         self.v_reset_fn = jax.jit(jax.vmap(self._reset))
         # The keys and states are replaced every step: donating them lets XLA write in place.
         self.v_step_fn = jax.jit(self._step_batch, donate_argnums=(0, 1))
+
+    # Pickling (multiprocessing, experiment tools): the jitted functions do not pickle; they
+    # are dropped and built again on load, in the loading process.
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in self._COMPILED}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._build()
 
     def usable(self) -> None:
         """RuntimeError (FORK_MESSAGE) in a process forked after JAX started."""
@@ -231,53 +236,29 @@ class _Core:
     def action_space(self) -> gym.Space:
         if self.level == "continuous":
             return gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        if self.level == "discrete":
-            return gym.spaces.Discrete(self.num_throttle * self.num_steering)
-        if self.level == "behavior":
-            return gym.spaces.Discrete(2)
-        return gym.spaces.Discrete(2 * self.num_waypoints)
+        return gym.spaces.Discrete(self.action_level.num_actions)
 
     def observation_space(self) -> gym.Space:
         n = self.env.observation_size
         return gym.spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n,), dtype=np.float32)
 
     # ----------------------------------------------------------------- pure functions
-    def _decode(self, action, state):
-        """Level action -> (continuous action (2,), option int32)."""
-        if self.level == "continuous":
-            return jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0), jnp.int32(CONSERVATIVE)
-        if self.level == "discrete":
-            ns = self.num_steering
-            a = jnp.asarray(action, jnp.int32)
-            cont = jnp.stack([self.throttle_values[a // ns], self.steering_values[a % ns]])
-            return cont, jnp.int32(CONSERVATIVE)
-        if self.level == "behavior":
-            option = jnp.asarray(action, jnp.int32)
-            cont = option_action(self.scenario, option, state, self.params, self.ctrl)
-            return jnp.asarray(cont, jnp.float32), option
-        a = jnp.asarray(action, jnp.int32)
-        option = a // self.num_waypoints
-        targets = waypoint_targets(self.scenario, option, state, self.params, self.grid,
-                                   self.ctrl)
-        cont = waypoint_action(state, self.params, targets[a % self.num_waypoints], self.ctrl)
-        return jnp.asarray(cont, jnp.float32), option
-
     def _reset(self, key):
         """key -> (next chain key, obs, state)."""
         key, key_reset = jax.random.split(key)
         obs, state = self.env.reset(key_reset, self.params)
-        return key, jnp.clip(obs, -OBS_BOUND, OBS_BOUND), state
+        return key, clip_observation(obs), state
 
     def _step(self, key, state, action):
         """One transition. Returns (next chain key, obs, state, reward, term, trunc, info)."""
         key, key_step = jax.random.split(key)
-        cont, option = self._decode(action, state)
+        cont, option = self.action_level.decode(action, state, self.params)
         obs, state, reward, term, trunc, info = self.env.step(key_step, state, cont, self.params)
         layers = hybrid_reward(info, option, self.params.reward)
         info = {k: getattr(info, k) for k in _INFO_FLOAT_KEYS + _INFO_BOOL_KEYS}
         info.update({f"reward_{k}": v for k, v in layers.items()})
         info["option"] = option
-        return key, jnp.clip(obs, -OBS_BOUND, OBS_BOUND), state, reward, term, trunc, info
+        return key, clip_observation(obs), state, reward, term, trunc, info
 
     def _step_batch(self, keys, states, actions):
         """Batched step with SAME_STEP autoreset; resets only the sub-envs that ended.
