@@ -4,6 +4,7 @@ refused; policy checkpoints load from their header alone."""
 from __future__ import annotations
 
 import json
+import re
 import struct
 
 import equinox as eqx
@@ -104,6 +105,26 @@ def test_config_this_version_cannot_read_is_refused(tmp_path, config, nets):
     ckpt.save(path, nets, header({k: v for k, v in config.items() if k != "network"}))
     with pytest.raises(ckpt.CheckpointError, match="cannot read"):
         ckpt.load_policy_checkpoint(path)
+
+
+@pytest.mark.parametrize("edit,match", [
+    (lambda c: {**c, "future_option": 1}, "does not know: 'future_option'"),
+    (lambda c: {**c, "network": {**c["network"], "dropout": 0.1}},
+     "does not know: 'network.dropout'"),
+    (lambda c: {**c, "exploration": {**c["exploration"], "noise": 1}},
+     "does not know: 'exploration.noise'"),
+    (lambda c: {**c, "gamma": 2.0}, "cannot read (TrainConfig.gamma = 2.0 is out of range"),
+])
+def test_a_config_field_this_version_does_not_know_is_refused(tmp_path, config, nets, edit,
+                                                               match):
+    """A field from another version (or a value out of range) is refused by name, not
+    ignored; options removed at their inert values still load."""
+    path = tmp_path / "p.ckpt"
+    ckpt.save(path, nets, header(edit(config)))
+    with pytest.raises(ckpt.CheckpointError, match=re.escape(match)):
+        ckpt.load_policy_checkpoint(path)
+    ckpt.save(path, nets, header({**config, "grad_clip": 0.0}))  # removed, inert: read
+    assert ckpt.load_policy_checkpoint(path)[1]["config"]["grad_clip"] == 0.0
 
 
 def test_corrupt_payload_and_wrong_kind(tmp_path, config, nets):

@@ -96,7 +96,8 @@ def ckpts(tmp_path_factory):
 
     lt_run/policy.ckpt (left turn, 2 seeds), gs.ckpt (go straight), state.ckpt (a training
     state), truncated.ckpt, foreign.ckpt, model.pt (foreign, another suffix), empty_run/ (no
-    policy.ckpt), bad_header.ckpt (the config unreadable)."""
+    policy.ckpt), bad_header.ckpt (the config unreadable), unknown_field.ckpt (its config
+    carries a field this version does not know)."""
     root = tmp_path_factory.mktemp("ckpts")
     (root / "lt_run").mkdir()
     lt = make_policy_checkpoint(root / "lt_run" / "policy.ckpt", "left_turn")
@@ -108,6 +109,7 @@ def ckpts(tmp_path_factory):
     (root / "model.pt").write_bytes(b"PK\x03\x04 a zip of torch tensors")
     (root / "empty_run").mkdir()
     _rewrite_config(raw, root / "bad_header.ckpt", lambda c: {"agent": "hybrid2"})
+    _rewrite_config(raw, root / "unknown_field.ckpt", lambda c: {**c, "future_option": 1})
     # Load the good one once: the small arrays loading makes are compiled here, not in a test.
     from hybridhrl.evaluate.policies import load_policy
 

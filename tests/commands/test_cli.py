@@ -144,3 +144,14 @@ def test_help_does_not_import_jax():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr
+
+
+@pytest.mark.parametrize("command", ["evaluate", "render", "oracle"])
+def test_a_checkpoint_from_another_version_is_refused_naming_the_field(command, refused,
+                                                                       ckpts):
+    """A checkpoint whose config has a field this version does not know (unknown_field.ckpt:
+    `future_option`) is refused by name, not loaded without it: one line, exit code 2,
+    nothing written, nothing compiled."""
+    line = refused([command, "--policy", ckpts / "unknown_field.ckpt"],
+                   "does not know: 'future_option'")
+    assert "unknown_field.ckpt" in line
