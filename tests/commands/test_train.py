@@ -202,6 +202,12 @@ def test_tiny_run_leaves_checkpoint_curves_and_eval(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "trained hybrid2 on go_straight" in printed
     assert "ensembles of 2 seeds: success" in printed
+    # The closing summary leads with the README's four figures, then the other columns.
+    lines = printed.splitlines()
+    head = lines[[i for i, ln in enumerate(lines) if ln.startswith("trained ")][0] + 1]
+    assert [w for w in head.split() if not w[0].isdigit()] == [
+        "success", "forced", "brake", "safe", "success", "comfortable"], head
+    assert "collision" in printed and "steering reward" in printed
     for s in (0, 1):  # one TensorBoard run per seed, written during training
         assert list((out / "tensorboard" / f"seed{s}").glob("events.out.tfevents.*")), s
     # The evaluation harness loads the checkpoint as a policy.

@@ -14,7 +14,8 @@ def _summary(tmp_path, name="run"):
     folder.mkdir()
     final = {"success": {"mean": 0.6, "std": 0.05, "per_seed": [0.55, 0.65]},
              "collision": {"mean": 0.3, "std": 0.1, "per_seed": [0.2, 0.4]},
-             "steps": {"mean": 101.4, "std": 3.0, "per_seed": [98.4, 104.4]}}
+             "steps": {"mean": 101.4, "std": 3.0, "per_seed": [98.4, 104.4]},
+             "comfortable": {"mean": 0.2, "std": 0.02, "per_seed": [0.18, 0.22]}}
     doc = {"config": {"scenario": "left_turn", "agent": "hybrid2", "num_seeds": 2,
                       "total_steps": 80000},
            "wall_s": 300.0, "steps_per_env": 80000, "final_eval": final}
@@ -28,6 +29,7 @@ def test_run_row_and_markdown(tmp_path):
     text = markdown([row])
     line = [ln for ln in text.splitlines() if ln.startswith("| hybrid2")][0]
     assert "60.0 ± 5.0" in line and "30.0 ± 10.0" in line and "101 ± 3" in line
+    assert "| 20.0 ± 2.0 | 150 |" in line and "| Comfortable [%] | wall/seed [s] |" in text
     assert "| 150 |" in line and "**left_turn**" in text
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -10,6 +11,7 @@ from hybridhrl.agents.rule import RulePolicy
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
 from hybridhrl.env.rewards import hybrid_reward
+from hybridhrl.evaluate.comfort import comfort_sample, episode_extremes
 from hybridhrl.evaluate.rollout import TIMEOUT, case_keys, rollout
 from hybridhrl.evaluate.seeds import EVAL_SEED, RESERVED_SEEDS, TRAIN_SEED_OFFSET, train_seed
 
@@ -70,10 +72,12 @@ def test_sums_match_a_python_step_loop(setup):
     act = jax.jit(lambda k, ps, o, s: policy.act(k, ps, o, s, params))
     step = jax.jit(lambda k, s, a: env.step(k, s, a, params))
     ret = beh = 0.0
+    egos = []
     for t in range(STEPS):
         k_act, k_step = jax.random.split(jax.random.fold_in(k_run, t))
         out, ps = act(k_act, ps, obs, state)
         obs, state, r, term, trunc, info = step(k_step, state, out.action)
+        egos.append(comfort_sample(state.ego))
         ret += float(r)
         beh += float(hybrid_reward(info, out.option, params.reward)["behavior"])
         if bool(term | trunc):
@@ -81,6 +85,28 @@ def test_sums_match_a_python_step_loop(setup):
     assert int(rec.steps[1]) == t + 1
     assert float(rec.ret[1]) == pytest.approx(ret, rel=1e-4, abs=1e-3)
     assert float(rec.behavior_reward[1]) == pytest.approx(beh, rel=1e-4, abs=1e-3)
+    # Comfort: the extremes of the states after each of the episode's steps.
+    ext = episode_extremes(jnp.stack(egos), jnp.ones(len(egos), bool), params.dt)
+    for name, want in ext._asdict().items():
+        assert float(getattr(rec, name)[1]) == pytest.approx(float(want), rel=1e-4,
+                                                             abs=1e-4), name
+
+
+def test_comfort_counts_only_the_alive_steps(setup):
+    """An episode that ends early: its comfort extremes are those of its own steps' states
+    (the yaw rate from the trajectory's heading), not of the frozen steps after."""
+    env, params, policy = setup
+    params = default_params("left_turn", max_steps=STEPS, stuck_limit=1.5)  # stuck early
+    rec, tr = rollout(env, policy, params, case_keys(EVAL_SEED, 3), trajectory=True)
+    steps = np.asarray(rec.steps)
+    assert np.any(steps < STEPS)
+    heading = np.asarray(tr.heading)
+    for i, n in enumerate(steps):
+        samples = np.zeros((n, 3), np.float32)
+        samples[:, 2] = heading[i, :n]
+        want = episode_extremes(jnp.asarray(samples), jnp.ones(n, bool), params.dt)
+        assert float(rec.max_abs_yaw_rate[i]) == pytest.approx(
+            float(want.max_abs_yaw_rate), rel=1e-4, abs=1e-5)
 
 
 def test_seed_streams_are_disjoint():

@@ -29,6 +29,7 @@ def test_table_has_our_rows_then_the_papers_and_our_extra_columns():
     lines = text.splitlines()
     assert lines[0].startswith("**Table I: left turn**")
     assert "Forced brake [%]" in lines[2] and "Safe success [%]" in lines[2]
+    assert lines[2].endswith("| Comfortable [%] |")
     assert lines[4].startswith("| rule | 1 |") and "| 50.0 | 25.0 | - |" in lines[4]
     assert lines[5].startswith("| HybridHRL 2-layer | 2 |")
     assert "| 90.0 [90.0, 90.0] |" in lines[5]

@@ -163,6 +163,9 @@ def test_select_best_keeps_validation_best_and_survives_resume(tmp_path, tiny):
     assert all(0 <= ch < c.num_chunks for ch in full["selected_chunks"])
     with open(tmp_path / "a" / "curves.csv") as f:
         rows = list(csv.DictReader(f))
+    # Every validation logs the README's four figures (curves.csv; TensorBoard's test/...).
+    for key in ("test_success", "test_forced_brake", "test_safe_success", "test_comfortable"):
+        assert all(0.0 <= float(r[key]) <= 1.0 for r in rows), key
     for s, ch in enumerate(full["selected_chunks"]):
         scores = [float(r["test_safe_success"]) + 1e-4 * float(r["test_return"]) for r in rows
                   if int(r["seed"]) == s]

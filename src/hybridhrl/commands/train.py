@@ -5,6 +5,8 @@
 Leaves in --out: state.ckpt (resume with --resume), policy.ckpt (for `hybridhrl evaluate
 --policy`), curves.csv, eval.json / eval_seed{i}.json (500 test cases), summary.json, and
 with --tensorboard the curves as TensorBoard events in tensorboard/seed{i}/.
+The closing summary leads with the final evaluation's success, forced brake, safe success
+and comfortable (nuPlan's comfort bounds), mean ± std over the seeds, then the other columns.
 
 Everything is checked before anything is compiled or written: the config (every --set value,
 nested ones included), --out (a folder that already holds a run is refused unless --resume;
@@ -195,17 +197,24 @@ def run(args) -> int:
     print(f"trained {config.agent} on {config.scenario}: {config.num_seeds} seed(s), "
           f"{summary['env_steps_per_seed']} env steps per seed, {summary['wall_s']:.1f} s")
     if summary.get("final_eval"):
-        print("  " + _metrics_line(summary["final_eval"]))
+        print("  " + _metrics_line(summary["final_eval"], HEADLINE))
+        print("  " + _metrics_line(summary["final_eval"], DETAIL))
     if summary.get("final_eval_ensemble"):
         print(f"  ensembles of {config.ensemble_size} seeds: "
-              + _metrics_line(summary["final_eval_ensemble"]))
+              + _metrics_line(summary["final_eval_ensemble"], HEADLINE))
     if out is not None:
         print(f"  results in {out}")
     return 0
 
 
-def _metrics_line(fe: dict) -> str:
-    """'success 0.923±0.011  collision ...' from an aggregate over seeds (or ensembles)."""
-    keys = ("success", "collision", "off_road", "timeout", "behavior_reward",
-            "throttle_reward", "steering_reward", "steps")
-    return "  ".join(f"{k} {fe[k]['mean']:.3f}±{fe[k]['std']:.3f}" for k in keys if k in fe)
+# The closing summary: the README's headline figures, then the paper's other columns.
+HEADLINE = ("success", "forced_brake", "safe_success", "comfortable")
+DETAIL = ("collision", "off_road", "timeout", "behavior_reward", "throttle_reward",
+          "steering_reward", "steps")
+
+
+def _metrics_line(fe: dict, keys) -> str:
+    """'success 0.923±0.011  forced brake ...' of `keys` from an aggregate over seeds (or
+    ensembles); keys it lacks are left out."""
+    return "  ".join(f"{k.replace('_', ' ')} {fe[k]['mean']:.3f}±{fe[k]['std']:.3f}"
+                     for k in keys if k in fe)

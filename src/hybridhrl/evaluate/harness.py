@@ -2,7 +2,8 @@
 
 Result JSON (stable keys): `scenario`, `policy`, `episodes`, `seed`, `metrics` (see
 `evaluate.metrics.METRIC_KEYS`), plus `density`, `env_params` (flat overrides used),
-`wall_time_s` and `records` (per-episode `outcome`, `steps`, `return`, `option_share`).
+`wall_time_s` and `records` (per-episode `outcome`, `steps`, `return`, `option_share`,
+`forced_brake`, `comfortable`, and the comfort extremes of `evaluate.comfort.EXTREMES`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from hybridhrl._io import atomic_write_json
 from hybridhrl.env.params import default_params
 from hybridhrl.env.rewards import OUTCOMES
+from hybridhrl.evaluate.comfort import EXTREMES, comfortable
 from hybridhrl.evaluate.metrics import summarize
 from hybridhrl.evaluate.policies import env_for
 from hybridhrl.evaluate.rollout import case_keys, rollout
@@ -53,6 +55,9 @@ def records_dict(rec) -> dict:
         "option_share": np.round(np.asarray(rec.proactive_steps) / np.maximum(steps, 1),
                                  4).tolist(),
         "forced_brake": np.asarray(rec.forced_brake).astype(bool).tolist(),
+        "comfortable": comfortable(rec).tolist(),
+        **{name: np.round(np.asarray(getattr(rec, name), np.float64), 4).tolist()
+           for name in EXTREMES},
     }
 
 

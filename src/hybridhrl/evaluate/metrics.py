@@ -11,6 +11,15 @@ benchmarks: `forced_brake` (fraction of episodes in which a car reacting to the 
 harder than `EnvParams.hard_brake`), `safe_success` (fraction of episodes that succeeded with
 no forced brake on the way) and `max_induced_decel` (mean over episodes of the hardest
 braking the ego caused [m/s^2]).
+
+Comfort (nuPlan's `ego_is_comfortable`, `evaluate.comfort`: six Savitzky-Golay-filtered
+signals of the ego's trajectory against nuPlan's bounds): `comfortable` (fraction of episodes
+with every signal inside its bound at every step); per signal the fraction of episodes inside
+that bound, `comfortable_lon_accel`, `comfortable_lat_accel`, `comfortable_yaw_rate`,
+`comfortable_yaw_accel`, `comfortable_lon_jerk`, `comfortable_jerk`; and the means over
+episodes of each episode's extreme: `min_lon_accel` and `max_lon_accel` [m/s^2, signed],
+`max_abs_lat_accel` [m/s^2], `max_abs_yaw_rate` [rad/s], `max_abs_yaw_accel` [rad/s^2],
+`max_abs_lon_jerk` and `max_abs_jerk` [m/s^3].
 """
 
 from __future__ import annotations
@@ -20,11 +29,13 @@ import math
 import numpy as np
 
 from hybridhrl.env.rewards import OUTCOMES
+from hybridhrl.evaluate.comfort import EXTREMES, SIGNALS, comfortable, within_bounds
 
 METRIC_KEYS = ("success", "collision", "off_road", "timeout", "behavior_reward",
                "throttle_reward", "steering_reward", "return", "steps", "min_ttc", "mean_jerk",
                "time_to_cross", "proactive_fraction", "forced_brake", "safe_success",
-               "max_induced_decel")
+               "max_induced_decel", "comfortable",
+               *(f"comfortable_{s}" for s in SIGNALS), *EXTREMES)
 
 
 def _np(x):
@@ -60,6 +71,16 @@ def summarize(rec, dt: float = 0.1) -> dict:
     out["forced_brake"] = float(np.mean(forced))
     out["safe_success"] = float(np.mean(ok & ~forced))
     out["max_induced_decel"] = float(np.mean(_np(rec.max_induced_decel)))
+    out.update(comfort_metrics(rec))
+    return out
+
+
+def comfort_metrics(rec) -> dict:
+    """The comfort keys (module docstring) of records `rec` (E,)."""
+    inside = within_bounds(rec)
+    out = {"comfortable": float(np.mean(comfortable(rec)))}
+    out.update({f"comfortable_{s}": float(np.mean(inside[s])) for s in SIGNALS})
+    out.update({name: float(np.mean(_np(getattr(rec, name)))) for name in EXTREMES})
     return out
 
 

@@ -4,11 +4,17 @@ No auto-reset: every episode runs `max_steps` steps under `lax.scan`, and once i
 terminal event or truncation) its state and its record are frozen by a done mask. Episodes are
 vmapped; one compiled call evaluates the whole batch.
 
+After the scan, the same compiled program filters the ego's per-step signals and records
+each episode's comfort extremes (`hybridhrl.evaluate.comfort`, nuPlan's `ego_is_comfortable`)
+over its alive steps.
+
 Per-episode key use: `key -> (reset, policy init, run)`, and step t of the run uses
 `fold_in(run, t) -> (act, env step)`; so episode i of a seed is the same scene for every policy.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import equinox as eqx
 import jax
@@ -24,11 +30,12 @@ from hybridhrl.env.rewards import (
     TIMEOUT,
     hybrid_reward,
 )
+from hybridhrl.evaluate.comfort import Extremes, comfort_sample, episode_extremes
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 
 __all__ = ["COLLISION", "OFF_ROAD", "OUTCOMES", "SUCCESS", "TIMEOUT", "EpisodeRecord",
            "Trajectory", "as_dynamic", "case_keys", "case_split", "episode_batch", "record_step",
-           "probe_rollout", "rollout", "start_record", "step_keys"]
+           "probe_rollout", "rollout", "start_record", "step_keys", "with_comfort"]
 
 
 class EpisodeRecord(eqx.Module):
@@ -47,6 +54,15 @@ class EpisodeRecord(eqx.Module):
     max_induced_decel: jnp.ndarray  # hardest braking of a car reacting to the ego [m/s^2]
     start_lane: jnp.ndarray  # int32 task facts, for breakdowns
     blocked_lane: jnp.ndarray
+    # Comfort: extremes over the episode's steps of the filtered signals (evaluate.comfort);
+    # set by `with_comfort` once the episode is over (0 before).
+    min_lon_accel: jnp.ndarray  # most negative longitudinal acceleration [m/s^2]
+    max_lon_accel: jnp.ndarray  # [m/s^2]
+    max_abs_lat_accel: jnp.ndarray  # [m/s^2]
+    max_abs_yaw_rate: jnp.ndarray  # [rad/s]
+    max_abs_yaw_accel: jnp.ndarray  # [rad/s^2]
+    max_abs_lon_jerk: jnp.ndarray  # [m/s^3]
+    max_abs_jerk: jnp.ndarray  # jerk of the acceleration's magnitude [m/s^3]
 
 
 class Trajectory(eqx.Module):
@@ -97,6 +113,7 @@ def start_record(task) -> EpisodeRecord:
         proactive_steps=jnp.int32(0), forced_brake=jnp.bool_(False), max_induced_decel=f0,
         start_lane=task.start_lane,
         blocked_lane=task.blocked_lane,
+        **{name: f0 for name in Extremes._fields},
     )
 
 
@@ -118,7 +135,16 @@ def record_step(rec: EpisodeRecord, info, reward, option, ended, params) -> Epis
         max_induced_decel=jnp.maximum(rec.max_induced_decel, info.induced_decel),
         start_lane=rec.start_lane,
         blocked_lane=rec.blocked_lane,
+        **{name: getattr(rec, name) for name in Extremes._fields},
     )
+
+
+def with_comfort(rec: EpisodeRecord, samples, alive, dt) -> EpisodeRecord:
+    """`rec` of a finished episode with its comfort extremes: `samples` (T, 3) the
+    `comfort_sample` of the ego state after each step, `alive` (T,) bool whether the step
+    belongs to the episode (a prefix), `dt` the step [s]."""
+    ext = episode_extremes(samples, alive, dt)
+    return dataclasses.replace(rec, **ext._asdict())
 
 
 def _episode(env, policy, params, num_steps: int, trajectory: bool, key, probe=None):
@@ -147,11 +173,13 @@ def _episode(env, policy, params, num_steps: int, trajectory: bool, key, probe=N
                                option=jnp.where(done, -1, out.option),
                                waypoint=jnp.where(done, -1, out.waypoint), alive=~done)
         probed = None if probe is None else (probe(state, out, state_new, info), ~done)
-        return carry_out, (trace, probed)
+        comfort = (comfort_sample(carry_out[1].ego), ~done)  # (3,), alive
+        return carry_out, (trace, probed, comfort)
 
     carry = (obs, state, pstate, rec, jnp.array(False))
-    (_, _, _, rec, _), (trace, probed) = jax.lax.scan(body, carry, jnp.arange(num_steps))
-    return rec, trace, probed
+    (_, _, _, rec, _), (trace, probed, (samples, alive)) = jax.lax.scan(
+        body, carry, jnp.arange(num_steps))
+    return with_comfort(rec, samples, alive, params.dt), trace, probed
 
 
 def episode_batch(env, policy, params, keys, num_steps: int) -> EpisodeRecord:

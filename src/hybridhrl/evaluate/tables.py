@@ -2,8 +2,10 @@
 
 Columns: Behavior / Throttle / Steering reward (means), Step (mean), then the four outcome
 rates Collision / Out of Road / Timeout / Success in percent, and ours: Forced brake (episodes
-in which a background car braked harder than `hard_brake` for the ego) and Safe success
-(success without a forced brake); the paper has no such columns ("-").
+in which a background car braked harder than `hard_brake` for the ego), Safe success
+(success without a forced brake) and Comfortable (episodes inside all of nuPlan's comfort
+bounds, `evaluate.comfort`); the paper has no such columns ("-"). `comfort_line` spells out
+the comfort metrics (each bound's rate and the mean extremes) under a table.
 """
 
 from __future__ import annotations
@@ -19,7 +21,16 @@ COLUMNS = (
     ("success", "Success", "rate"),
     ("forced_brake", "Forced brake", "rate"),
     ("safe_success", "Safe success", "rate"),
+    ("comfortable", "Comfortable", "rate"),
 )
+
+# comfort_line: (signal, label, extreme keys, unit) in nuPlan's order.
+_COMFORT = (("lon_accel", "lon accel", ("min_lon_accel", "max_lon_accel"), "m/s^2"),
+            ("lat_accel", "lat accel", ("max_abs_lat_accel",), "m/s^2"),
+            ("yaw_rate", "yaw rate", ("max_abs_yaw_rate",), "rad/s"),
+            ("yaw_accel", "yaw accel", ("max_abs_yaw_accel",), "rad/s^2"),
+            ("lon_jerk", "lon jerk", ("max_abs_lon_jerk",), "m/s^3"),
+            ("jerk", "jerk", ("max_abs_jerk",), "m/s^3"))
 
 # The paper's Tables I (left turn) and II (go straight); rates as fractions.
 PAPER = {
@@ -53,6 +64,20 @@ def _cell(metrics: dict, key: str, kind: str) -> str:
     if kind == "step":
         return f"{v:.0f}"
     return f"{v:.2f}"
+
+
+def comfort_line(metrics: dict) -> str | None:
+    """'comfortable 12.4% (nuPlan bounds; within each, mean extreme): lon accel 40.0%
+    [-3.10, 2.61] m/s^2 | ...' of one metrics dict; None when it has no comfort metrics."""
+    if metrics.get("comfortable") is None:
+        return None
+    parts = []
+    for signal, label, keys, unit in _COMFORT:
+        ext = [f"{metrics[k]:.2f}" for k in keys]
+        shown = ext[0] if len(ext) == 1 else f"[{', '.join(ext)}]"
+        parts.append(f"{label} {100.0 * metrics[f'comfortable_{signal}']:.1f}% {shown} {unit}")
+    return (f"comfortable {100.0 * metrics['comfortable']:.1f}% (nuPlan bounds; episodes "
+            "within each, mean extreme): " + " | ".join(parts))
 
 
 def table_rows(rows) -> list[list[str]]:

@@ -2,7 +2,9 @@
 
 Our learned rows are the mean over seeds with the 95 % bootstrap interval (each seed's single
 shipped policy, the paper's setting); the rule is deterministic. Columns are the paper's
-(evaluate.tables.COLUMNS) plus forced brake and safe success, which the paper does not have.
+(evaluate.tables.COLUMNS) plus forced brake, safe success and comfortable (inside nuPlan's
+comfort bounds), which the paper does not have; a run evaluated before the comfort metric
+existed shows "-" there.
 """
 
 from __future__ import annotations

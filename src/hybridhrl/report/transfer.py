@@ -21,8 +21,16 @@ from hybridhrl.evaluate.harness import evaluate_policy
 from hybridhrl.evaluate.policies import load_policy
 from hybridhrl.report.figures import gif_view
 
-KEYS = ("success", "collision", "off_road", "timeout", "forced_brake", "safe_success")
-HEADERS = ("success", "collision", "off-road", "timeout", "forced brake", "safe success")
+KEYS = ("success", "collision", "off_road", "timeout", "forced_brake", "safe_success",
+        "comfortable")
+HEADERS = ("success", "collision", "off-road", "timeout", "forced brake", "safe success",
+           "comfortable")
+
+
+def _rate(metrics: dict, key: str) -> str:
+    """'12.3 %', or '-' for a metric the result lacks (one cached before it existed)."""
+    v = metrics.get(key)
+    return "-" if v is None else f"{100 * v:.1f} %"
 
 
 def slug(text: str) -> str:
@@ -119,7 +127,7 @@ def transfer_table(rows: list[dict], model: str = "krauss") -> list[str]:
     for r in rows:
         for world, m in (("ours", r["ours"]), (f"SUMO {model}", r["sumo"])):
             lines.append(f"| {r['scenario'].replace('_', ' ')} | {r['label']} | {world} | "
-                         + " | ".join(f"{100 * m[k]:.1f} %" for k in KEYS) + " |")
+                         + " | ".join(_rate(m, k) for k in KEYS) + " |")
     lines.append("")
     for r in rows:
         d = 100 * (r["sumo"]["success"] - r["ours"]["success"])

@@ -3,8 +3,10 @@
 
 TensorBoard: one run folder per seed (`LOG_DIR/seed{s}`), so TensorBoard overlays the seeds;
 the x axis is the environment steps per seed. Tags: `train/<outcome or reward>`,
-`test/<metric>` (held-out evaluations), `loss/<layer>`, `explore/epsilon`. The rows are
-`curves.csv`'s (hybridhrl.train.driver.chunk_rows), so an old run can be exported after the fact:
+`test/<metric>` (held-out evaluations: every `evaluate.metrics` key, e.g. `test/success`,
+`test/forced_brake`, `test/safe_success`, `test/comfortable`), `loss/<layer>`,
+`explore/epsilon`. The rows are `curves.csv`'s (hybridhrl.train.driver.chunk_rows), so an old
+run can be exported after the fact:
 
     hybridhrl tensorboard runs/lt          # -> runs/lt/tensorboard/seed*/
     tensorboard --logdir runs/lt/tensorboard
