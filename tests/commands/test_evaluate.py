@@ -61,15 +61,19 @@ def test_tiny_run_prints_the_table_and_writes_stable_keys(tmp_path, capsys):
                      "--episodes", "3", "--seed", "11", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "Collision" in text and "Out of Road" in text and "paper: Rule" in text
+    assert "Comfortable" in text and "nuPlan bounds" in text
     doc = json.loads(out.read_text())
     assert doc["scenario"] == "go_straight" and doc["policy"] == "rule"
     assert doc["episodes"] == 3 and doc["seed"] == 11
     m = doc["metrics"]
     for key in ("success", "collision", "off_road", "timeout", "behavior_reward",
-                "throttle_reward", "steering_reward", "steps"):
+                "throttle_reward", "steering_reward", "steps", "comfortable",
+                "max_abs_jerk"):
         assert isinstance(m[key], float)
     assert m["success"] + m["collision"] + m["off_road"] + m["timeout"] == pytest.approx(1.0)
     assert len(doc["records"]["outcome"]) == 3
+    assert len(doc["records"]["comfortable"]) == len(doc["records"]["max_abs_jerk"]) == 3
+    assert doc["records"]["min_lon_accel"][0] <= doc["records"]["max_lon_accel"][0]
 
 
 def test_a_checkpoint_under_both_runs_on_its_own_scenario(ckpts):
@@ -95,6 +99,11 @@ def test_sumo_options_are_checked(refused):
     refused(["evaluate", "--backend", "sumo", "--sumo-model", "wiedemann"],
             "unknown SUMO model 'wiedemann'")
     refused(["evaluate", "--sumo-model", "idm"], "--sumo-model needs --backend sumo")
+    from hybridhrl.sumo import available
+
+    if available():  # the planner's refusal comes after SUMO's own check
+        refused(["evaluate", "--backend", "sumo", "--policy", "lookahead"],
+                "--policy lookahead samples futures of the JAX world")
 
 
 def test_a_sumo_failure_is_one_line_and_leaves_nothing_running(monkeypatch, tmp_path, capsys):

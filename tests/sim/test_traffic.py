@@ -5,12 +5,18 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hybridhrl.sim import idm
 from hybridhrl.sim.bicycle import make_ego
-from hybridhrl.sim.drivers import constant_drivers, pose_history, push_pose
+from hybridhrl.sim.drivers import (
+    constant_drivers,
+    desired_speed_bounds,
+    pose_history,
+    push_pose,
+)
 from hybridhrl.sim.layout import (
     EAST,
     LEFT_TURN,
@@ -26,6 +32,7 @@ from hybridhrl.sim.traffic import (
     LATERAL_MARGIN,
     TrafficParams,
     leader_gaps,
+    redraw_hidden,
     reenter,
     step_traffic,
     yield_deceleration,
@@ -364,3 +371,53 @@ def test_cars_behind_cars_keep_plain_idm(layout):
     b, _ = run(layout, veh, 30, p=P.__class__(ego_follow_acc=False))
     assert np.array_equal(np.asarray(a.s), np.asarray(b.s))
     assert np.array_equal(np.asarray(a.speed), np.asarray(b.speed))
+
+
+@settings(max_examples=20, deadline=None)
+@given(speeds=st.lists(st.floats(0.0, 20.0), min_size=1, max_size=6), seed=st.integers(0, 999))
+def test_redrawn_drivers_keep_what_is_seen_and_stay_in_the_priors(speeds, seed):
+    """`redraw_hidden`: kinematics untouched; every trait inside its prior; a car is not
+    assumed to want less than the speed it shows."""
+    veh = cars(0, 10.0 * np.arange(len(speeds)), 0.0)
+    veh = Vehicles(**{**veh.__dict__, "speed": jnp.asarray(speeds, jnp.float32)})
+    out = redraw_hidden(jax.random.PRNGKey(seed), veh, P)
+    for name in ("route", "s", "speed", "accel", "length", "valid", "held", "entry_gap"):
+        np.testing.assert_array_equal(getattr(out, name), getattr(veh, name))
+    d, lo, hi = P.drivers, *desired_speed_bounds(P.drivers)
+    v, v0 = np.asarray(veh.speed), np.asarray(out.desired_speed)
+    assert np.all(v0 >= np.maximum(lo, v) - 1e-5) and np.all(v0 <= np.maximum(hi, v) + 1e-5)
+    for field, centre, spread in (
+            ("time_headway", P.idm.time_headway, d.time_headway_spread),
+            ("reaction_time", d.reaction_time, d.reaction_time_spread),
+            ("brake_cap", d.brake_cap, d.brake_cap_spread)):
+        x = np.asarray(getattr(out.driver, field))
+        assert np.all(np.abs(x - centre) <= spread + 1e-5), field
+
+
+def test_redrawn_drivers_differ_by_key_and_late_yielding_has_its_share():
+    veh = cars(0, jnp.arange(4000.0), 5.0)
+    a = redraw_hidden(jax.random.PRNGKey(0), veh, P)
+    b = redraw_hidden(jax.random.PRNGKey(1), veh, P)
+    assert not np.array_equal(a.driver.time_headway, b.driver.time_headway)
+    share = float(np.mean(np.asarray(a.driver.late_yield)))
+    assert abs(share - float(P.drivers.late_yield_share)) < 0.03
+
+
+def test_a_free_car_shows_its_desired_speed_through_its_acceleration():
+    """A moving, non-braking car's redrawn desired speed inverts the IDM's free-road law with
+    its redrawn a_max: a cruising car (a = 0) wants exactly its speed, an accelerating one
+    wants the v0 under which the free-road IDM gives the acceleration it shows; a braking
+    or standing car keeps the prior's range."""
+    speed = jnp.asarray([10.5, 9.0, 6.0, 6.0, 0.0], jnp.float32)
+    accel = jnp.asarray([0.0, 0.4, 0.9, -2.0, 0.0], jnp.float32)
+    veh = cars(0, 30.0 * jnp.arange(5.0), 0.0)
+    veh = Vehicles(**{**veh.__dict__, "speed": speed, "accel": accel})
+    out = redraw_hidden(jax.random.PRNGKey(3), veh, P)
+    v0 = np.asarray(out.desired_speed)
+    assert v0[0] == pytest.approx(10.5, abs=1e-4)
+    d = out.driver
+    free = idm.idm_acceleration(speed[1:3], out.desired_speed[1:3], idm.FREE_GAP, 0.0,
+                                idm.IDMParams(max_accel=d.max_accel[1:3], delta=P.idm.delta))
+    np.testing.assert_allclose(np.asarray(free), np.asarray(accel[1:3]), atol=1e-3)
+    lo, hi = desired_speed_bounds(P.drivers)
+    assert np.all((v0[3:] >= lo) & (v0[3:] <= hi))  # braking, standing: the prior

@@ -19,6 +19,7 @@ pytest.importorskip("libsumo")
 from hybridhrl.agents.base import make_output  # noqa: E402
 from hybridhrl.env.params import default_params  # noqa: E402
 from hybridhrl.env.rewards import OUTCOMES  # noqa: E402
+from hybridhrl.evaluate.comfort import EXTREMES, comfortable  # noqa: E402
 from hybridhrl.evaluate.policies import env_for, load_policy  # noqa: E402
 from hybridhrl.evaluate.rollout import case_keys, rollout  # noqa: E402
 from hybridhrl.sim.layout import project_to_route, route_table  # noqa: E402
@@ -120,6 +121,12 @@ def test_scripted_left_turn_without_traffic_is_the_same_in_both_simulators():
     in_sumo = tr.ego[1:steps + 1, :2]
     assert np.max(np.linalg.norm(ours - in_sumo, axis=-1)) < 0.05
     assert np.max(np.linalg.norm(tr.sumo_ego[:, :2] - tr.ego[:, :2], axis=-1)) < 0.05
+    # The same ego trajectory, so the same comfort extremes (SUMO's records build them
+    # from the host loop's states).
+    for name in EXTREMES:
+        assert doc["metrics"][name] == pytest.approx(float(getattr(rec, name)[0]), rel=1e-3,
+                                                     abs=1e-3), name
+    assert doc["records"]["comfortable"] == comfortable(rec).tolist()
 
 
 class FullThrottle(eqx.Module):

@@ -92,10 +92,14 @@ def run(args) -> int:
     scenarios = policy_scenarios(args.policy, args.scenario)  # a checkpoint knows its scenario
     policies = {s: check_policy(args.policy, s, ensemble=args.ensemble,
                                 train_seed=args.train_seed) for s in scenarios}
+    if args.backend == "sumo" and any(getattr(p, "samples_world", False)
+                                      for p in policies.values()):
+        raise UserError(f"--policy {args.policy} samples futures of the JAX world, which "
+                        "SUMO's traffic cannot give; evaluate it with --backend jax")
 
     from hybridhrl.evaluate.harness import enable_compilation_cache, write_result
     from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
-    from hybridhrl.evaluate.tables import format_table, with_paper
+    from hybridhrl.evaluate.tables import comfort_line, format_table, with_paper
 
     enable_compilation_cache()  # every check passed: only now is anything written
     episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
@@ -123,7 +127,8 @@ def run(args) -> int:
         ttc = m["time_to_cross"]
         print(f"min TTC {m['min_ttc']:.2f} s | mean jerk {m['mean_jerk']:.2f} m/s^3 | "
               f"time to cross {'-' if ttc is None else f'{ttc:.1f} s'} | return "
-              f"{m['return']:.2f} | {doc['wall_time_s']:.1f} s wall (incl. compile)\n")
+              f"{m['return']:.2f} | {doc['wall_time_s']:.1f} s wall (incl. compile)")
+        print((comfort_line(m) or "") + "\n")
     if out is not None:
         write_result(out, docs[0] if len(docs) == 1 else {"results": docs})
         print(f"wrote {out}")

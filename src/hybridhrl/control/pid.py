@@ -31,6 +31,9 @@ class ControllerParams(eqx.Module):
     lookahead_time: float = 0.25  # look-ahead grows by speed * this [s]
     speed_gain: float = 1.0  # k_p of the speed loop [1/s]: accel = k_p (v_target - v)
     jerk_limit: float = 20.0  # rate limit of the commanded acceleration [m/s^3]
+    # Cap on the commanded acceleration [m/s^2]; at or above the ego's max_accel (3.0) it is
+    # inert (the throttle saturates there anyway). The look-ahead planner drives with 2.0.
+    accel_limit: float = 10.0
     # FOLLOW / LANE_CHANGE stop this far behind their leader [m]: room to pull out past a
     # stopped car (5 m left a car held behind a blocker unable to steer out).
     follow_min_gap: float = 8.0
@@ -43,6 +46,7 @@ class ControllerParams(eqx.Module):
         check_range("ControllerParams", "lookahead_time", self.lookahead_time, 0.0)
         check_range("ControllerParams", "speed_gain", self.speed_gain, 0.0, low_open=True)
         check_range("ControllerParams", "jerk_limit", self.jerk_limit, 0.0, low_open=True)
+        check_range("ControllerParams", "accel_limit", self.accel_limit, 0.0, low_open=True)
         check_range("ControllerParams", "follow_min_gap", self.follow_min_gap, 0.0)
         check_range("ControllerParams", "merge_lookahead_min", self.merge_lookahead_min, 0.0)
 
@@ -81,7 +85,7 @@ def speed_control(ego: EgoState, target_speed, ego_params: EgoParams, ctrl: Cont
     stop = target_speed <= STOP_SPEED
     acc = jnp.where(stop, jnp.minimum(acc, -STOP_DECEL), acc)
     step = ctrl.jerk_limit * dt
-    acc = jnp.clip(acc, ego.accel - step, ego.accel + step)
+    acc = jnp.clip(acc, ego.accel - step, jnp.minimum(ego.accel + step, ctrl.accel_limit))
     # Hold the brake at standstill when asked to stop (no creeping from the rate limit).
     acc = jnp.where(stop, jnp.minimum(acc, 0.0), acc)
     return accel_to_throttle(acc, ego_params)

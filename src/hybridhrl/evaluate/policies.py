@@ -3,8 +3,9 @@
     policy = load_policy("rule", "left_turn")            # the tuned rule baseline
     policy = load_policy("runs/lt", "left_turn", train_seed=2)   # a `hybridhrl train` run
 
-Names: `rule` (the paper's baseline with its tuned thresholds), `scripted` (a rule-free demo
-driver) and `random`. Anything else is read as a checkpoint: a `.ckpt` file or a
+Names: `rule` (the paper's baseline with its tuned thresholds), `lookahead` (the causal
+reference: a planner that samples futures of the JAX world, `agents.lookahead`), `scripted`
+(a rule-free demo driver) and `random`. Anything else is read as a checkpoint: a `.ckpt` file or a
 `hybridhrl train --out` folder (its policy.ckpt). `evaluate`, `render` and `oracle`
 all resolve policies here.
 """
@@ -29,6 +30,12 @@ def _scripted(scenario: str):
     return ScriptedDriver(scenario)
 
 
+def _lookahead(scenario: str):
+    from hybridhrl.agents.lookahead import LookaheadPlanner
+
+    return LookaheadPlanner(scenario)
+
+
 def _random(scenario: str):
     from hybridhrl.agents.scripted import RandomDriver
 
@@ -37,7 +44,8 @@ def _random(scenario: str):
 
 
 # name -> factory(scenario) -> Policy (factories import their agent lazily).
-POLICIES: dict[str, Callable] = {"rule": _rule, "scripted": _scripted, "random": _random}
+POLICIES: dict[str, Callable] = {"rule": _rule, "lookahead": _lookahead,
+                                 "scripted": _scripted, "random": _random}
 
 
 def policy_names() -> list[str]:

@@ -12,6 +12,8 @@ reaction-plus-braking distance ends in a collision.
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -419,3 +421,34 @@ def reenter(key, layout: Layout, veh: Vehicles, signals, p: TrafficParams,
             veh.ego_leader & ~enters,
         ),
     )
+
+
+HIDDEN_DRIVERS = 0x4C4B  # `random_words` salt of drivers redrawn by `redraw_hidden`
+
+
+def redraw_hidden(key, veh: Vehicles, p: TrafficParams) -> Vehicles:
+    """`veh` with each car's hidden driver redrawn from the world's priors: what an observer
+    who sees every car's position, speed and acceleration, but not who drives it, may assume.
+
+    The driver (IDM headway, minimum gap, acceleration, comfortable deceleration, reaction
+    time, braking cap, late yielding) is a fresh `draw_drivers` draw. The desired speed is
+    read from what is seen where the IDM tells it: a moving car (v >= 1 m/s) that is not
+    braking (a >= -0.1 m/s^2) drives as if on a free road, a = a_max (1 - (v / v0)^delta), so
+    v0 = v (1 - a / a_max)^(-1 / delta) with its drawn a_max (a car cruising at constant speed
+    shows its desired speed); a car held back by a leader wants at least that, so this is the
+    lowest desired speed consistent with what is seen. A braking or standing car shows
+    little: a car is not faster than it wants to be, so its desired speed is uniform on
+    [max(lo, v), max(hi, v)]. Every desired speed is kept in [max(lo, v), max(hi, v)].
+    Positions, speeds, routes and slots are untouched. One scene; vmap for more.
+    """
+    k_driver, k_speed = jax.random.split(key)
+    n = veh.s.shape[-1]
+    drivers = draw_drivers(k_driver, HIDDEN_DRIVERS, p.drivers, p.idm, n)
+    lo, hi = desired_speed_bounds(p.drivers)
+    lo_v, hi_v = jnp.maximum(lo, veh.speed), jnp.maximum(hi, veh.speed)
+    prior = lo_v + jax.random.uniform(k_speed, (n,)) * (hi_v - lo_v)
+    free_share = jnp.clip(1.0 - jnp.maximum(veh.accel, 0.0) / drivers.max_accel, 1e-3, 1.0)
+    seen = veh.speed * free_share ** (-1.0 / p.idm.delta)
+    readable = (veh.speed >= 1.0) & (veh.accel >= -0.1)
+    v0 = jnp.clip(jnp.where(readable, seen, prior), lo_v, hi_v)
+    return dataclasses.replace(veh, driver=drivers, desired_speed=v0)

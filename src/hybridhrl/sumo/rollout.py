@@ -32,6 +32,7 @@ from hybridhrl._policy_step import policy_step
 from hybridhrl.env import events
 from hybridhrl.env.rewards import default_reward
 from hybridhrl.env.state import EnvState
+from hybridhrl.evaluate.comfort import comfort_sample
 from hybridhrl.evaluate.harness import result_document
 from hybridhrl.evaluate.policies import env_for
 from hybridhrl.evaluate.rollout import (
@@ -42,6 +43,7 @@ from hybridhrl.evaluate.rollout import (
     record_step,
     start_record,
     step_keys,
+    with_comfort,
 )
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 from hybridhrl.scenarios.base import canonical_name, layout_of
@@ -51,6 +53,7 @@ from hybridhrl.sim.drivers import EgoPose, constant_drivers, pose_history
 from hybridhrl.sim.layout import project_to_route
 from hybridhrl.sim.traffic import LATERAL_MARGIN, ego_as_leader, ego_induced_decel, leader_gaps
 from hybridhrl.sim.vehicles import Vehicles
+from hybridhrl.sumo import SumoError
 from hybridhrl.sumo.world import CAR_COLUMNS, DEFAULT_SLOTS, SumoWorld
 
 
@@ -161,7 +164,7 @@ def run_episode(world: SumoWorld, env, policy, params, case, *, trace: bool = Fa
     cars = world.cars(ego)
     carry = sumo_init(env, policy, dyn, ego, cars.pack(), task, k_init)
     pose = _ego_row(ego)
-    rows, opts, car_rows, sumo_rows = [], [], [], []
+    rows, opts, car_rows, sumo_rows, egos = [], [], [], [], []
     overflow, collisions, teleports = cars.overflow, 0, 0
     for t in range(int(params.max_steps) + 1):
         if t > 0:
@@ -173,6 +176,8 @@ def run_episode(world: SumoWorld, env, policy, params, case, *, trace: bool = Fa
         ego_next, carry, host = sumo_step(env, policy, dyn, ego, cars.pack(), task,
                                           np.int32(t), carry, k_run, np.bool_(t == 0))
         host = np.asarray(host)
+        if t > 0:
+            egos.append(ego)  # the state reached by step t, t = 1..n
         if trace:
             rows.append(pose)
             sumo_rows.append(np.asarray(cars.ego))
@@ -186,7 +191,22 @@ def run_episode(world: SumoWorld, env, policy, params, case, *, trace: bool = Fa
         tr = EpisodeTrace(ego=np.stack(rows), sumo_ego=np.stack(sumo_rows),
                           option=np.asarray(opts), cars=car_rows,
                           collisions=collisions, teleports=teleports, overflow=overflow)
-    return carry[2], tr, (collisions, teleports, overflow)
+    return _comfort(carry[2], egos, params), tr, (collisions, teleports, overflow)
+
+
+_with_comfort = eqx.filter_jit(with_comfort)
+
+
+def _comfort(rec, egos, params):
+    """`rec` with the comfort extremes of the ego states `egos` (n of them, one per step),
+    padded to `max_steps` samples: one compile for every episode length."""
+    n, size = len(egos), int(params.max_steps)
+    samples = np.zeros((size, 3), np.float32)
+    if n:
+        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *egos)
+        samples[:n] = np.asarray(comfort_sample(stacked))
+    alive = np.arange(size) < n
+    return _with_comfort(rec, samples, alive, jnp.float32(params.dt))
 
 
 @eqx.filter_jit
@@ -221,6 +241,10 @@ def evaluate_sumo(scenario: str, policy, *, policy_name: str | None = None,
     key `traces` (not JSON; pop it before writing)."""
     from hybridhrl.env.params import default_params
 
+    if getattr(policy, "samples_world", False):
+        raise SumoError(f"policy {getattr(policy, 'name', type(policy).__name__)!r} samples "
+                        "futures of the JAX world, which SUMO's traffic cannot give; evaluate "
+                        "it with --backend jax")
     name = canonical_name(scenario)
     env = env_for(name, policy)
     params = default_params(name) if params is None else params
