@@ -119,11 +119,14 @@ def test_a_config_field_this_version_does_not_know_is_refused(tmp_path, config, 
                                                                match):
     """A field from another version (or a value out of range) is refused by name, not
     ignored; options removed at their inert values still load."""
+    from hybridhrl.train.config import check_checkpoint_config  # the CLI checks with it
+
     path = tmp_path / "p.ckpt"
     ckpt.save(path, nets, header(edit(config)))
     with pytest.raises(ckpt.CheckpointError, match=re.escape(match)):
-        ckpt.load_policy_checkpoint(path)
+        check_checkpoint_config(path, ckpt.read_header(path)["config"])
     ckpt.save(path, nets, header({**config, "grad_clip": 0.0}))  # removed, inert: read
+    check_checkpoint_config(path, ckpt.read_header(path)["config"])
     assert ckpt.load_policy_checkpoint(path)[1]["config"]["grad_clip"] == 0.0
 
 

@@ -79,5 +79,5 @@ def test_runs_and_evaluations_mix_in_one_table(tmp_path, capsys, files):
     printed = capsys.readouterr().out
     assert printed.count("| rule | 1 |") == 2 and "47.6 |" in printed  # --rule: the old name
     assert "| hybrid2 (80k steps/env) | 2 |" in printed
-    assert "| 60.0 ± 5.0 | - | - | 150 |" in printed
+    assert "| 60.0 ± 5.0 | - | - | - | 150 |" in printed
     assert out.read_text() == printed

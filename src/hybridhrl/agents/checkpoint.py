@@ -150,34 +150,6 @@ def policy_of(config: dict, nets, name: str | None = None):
                          name=name or config["agent"], observation=config["observation"])
 
 
-def check_config(path, config: dict) -> None:
-    """CheckpointError unless `config` (a header's) is a training config this version reads:
-    every field known, nested ones included (options removed at their inert values still
-    load, as `train.config.from_dict` reads them), and every value valid. A field from
-    another version is refused by name rather than ignored: the networks would be rebuilt
-    without it."""
-    import dataclasses
-
-    from hybridhrl.train import config as tc  # imports nothing of this module
-
-    known = {f.name for f in dataclasses.fields(tc.TrainConfig)}
-    unknown = [k for k in config if k not in known | set(tc.REMOVED_OPTIONS)
-               | set(tc.REMOVED_IF_INERT)]
-    for sub, cls in (("network", tc.NetworkConfig), ("exploration", tc.ExplorationConfig)):
-        if isinstance(config.get(sub), dict):
-            names = {f.name for f in dataclasses.fields(cls)}
-            unknown += [f"{sub}.{k}" for k in config[sub] if k not in names]
-    if unknown:
-        raise CheckpointError(f"checkpoint {str(path)!r} has a config field this version "
-                              f"does not know: {unknown[0]!r} (written by another hybridhrl "
-                              "version?)")
-    try:
-        tc.from_dict(config)
-    except (TypeError, ValueError) as err:
-        raise CheckpointError(f"checkpoint {str(path)!r} has a config this version cannot "
-                              f"read ({err})") from None
-
-
 def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
     """(greedy policy, header) of training seed `seed` in policy checkpoint `path`, or with
     `ensemble` the policy acting on the mean Q-values of all its seeds (and their snapshots).
@@ -189,7 +161,6 @@ def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
         raise CheckpointError(f"checkpoint {str(path)!r} is a training state (for `hybridhrl "
                               "train --resume`); evaluate the run's policy.ckpt or best.ckpt")
     config = header["config"]
-    check_config(path, config)
     try:
         like = policy_like(config)
     except (KeyError, TypeError, ValueError) as err:

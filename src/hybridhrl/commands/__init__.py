@@ -233,8 +233,19 @@ def check_policy(policy: str, scenario: str, *, ensemble: bool = False,
     """Load the policy `policy` (a name or a checkpoint) for `scenario`: ValueError naming the
     problem for an unknown name, a damaged checkpoint, a checkpoint of the other scenario or
     a bad seed. Loading compiles nothing."""
-    from hybridhrl.evaluate.policies import load_policy
+    from hybridhrl.evaluate.policies import POLICIES, checkpoint_file, load_policy
 
+    path = None if policy in POLICIES else checkpoint_file(policy)
+    if path is not None and path.is_file():
+        from hybridhrl.agents.checkpoint import CheckpointError, read_header
+        from hybridhrl.train.config import check_checkpoint_config
+
+        try:
+            config = read_header(path).get("config")
+        except CheckpointError:
+            config = None  # damaged: load_policy says how
+        if isinstance(config, dict):
+            check_checkpoint_config(path, config)
     return load_policy(policy, scenario, ensemble=ensemble, train_seed=train_seed)
 
 

@@ -434,3 +434,29 @@ def load_preset(name: str, scenario: str = "left_turn", agent: str = "hybrid2",
     per_agent = _block(name, "per_agent", merged.pop("per_agent", {}), agent)
     merged = _merge(_merge(merged, per_agent), overrides)
     return from_dict({**merged, "scenario": scenario, "agent": agent})
+
+
+def check_checkpoint_config(path, config: dict) -> None:
+    """CheckpointError unless `config` (a header's) is a training config this version reads:
+    every field known, nested ones included (options removed at their inert values still
+    load, as `train.config.from_dict` reads them), and every value valid. A field from
+    another version is refused by name rather than ignored: the networks would be rebuilt
+    without it."""
+    from hybridhrl.agents.checkpoint import CheckpointError
+
+    known = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = [k for k in config if k not in known | set(REMOVED_OPTIONS)
+               | set(REMOVED_IF_INERT)]
+    for sub, cls in (("network", NetworkConfig), ("exploration", ExplorationConfig)):
+        if isinstance(config.get(sub), dict):
+            names = {f.name for f in dataclasses.fields(cls)}
+            unknown += [f"{sub}.{k}" for k in config[sub] if k not in names]
+    if unknown:
+        raise CheckpointError(f"checkpoint {str(path)!r} has a config field this version "
+                              f"does not know: {unknown[0]!r} (written by another hybridhrl "
+                              "version?)")
+    try:
+        from_dict(config)
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {str(path)!r} has a config this version cannot "
+                              f"read ({err})") from None
