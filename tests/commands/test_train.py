@@ -15,9 +15,10 @@ from hybridhrl.commands import train as train_cmd
 from .conftest import expand
 
 S = ["--preset", "smoke"]
+P = ["--agent", "ppo", "--preset", "smoke"]
 MISTAKES = [
     # options
-    (["--agent", "ppo"], "unknown agent 'ppo'"),
+    (["--agent", "sac"], "unknown agent 'sac'"),
     (["--scenario", "roundabout"], "unknown scenario"),
     (["--seeds", "0"], "--seeds"),
     (["--seeds", "two"], "not an integer"),
@@ -108,6 +109,16 @@ MISTAKES = [
     (S + ["--out", "{other_run}", "--resume", "--scenario", "go-straight"],
      "was written for another config"),
     (S + ["--out", "{other_run}"], "pass --resume to continue it"),
+    # --agent ppo (the peer learner): its own presets, fields and no resume
+    (P, "--agent ppo needs --out"),
+    (P + ["--out", "o", "--resume"], "--resume is not available with --agent ppo"),
+    (P + ["--out", "o", "--tensorboard"], "--tensorboard is not available with --agent ppo"),
+    (P + ["--out", "o", "--preset", "{bad_json}"], "with --agent ppo choose one of smoke"),
+    (P + ["--out", "o", "--steps", "1000"], "PPOConfig.total_steps = 1000 must be a multiple"),
+    (P + ["--out", "o", "--set", "learning_rate=-1"], "PPOConfig.learning_rate = -1"),
+    (P + ["--out", "o", "--set", "network.dropout=0.1"], "unknown field 'network.dropout'"),
+    (P + ["--out", "o", "--set", "gama=0.9"], "unknown field 'gama'"),
+    (P + ["--out", "{done_run}"], "already holds a training run (policy.ckpt)"),
 ]
 
 

@@ -11,7 +11,9 @@ Writes go to a temporary file in the same folder, are fsynced, then `os.replace`
 
 A policy checkpoint holds the shipped networks of every training seed, leaves (S, ...) or,
 with a snapshot ensemble of K checkpoints per seed, (S, K, ...); `load_policy_checkpoint`
-rebuilds their shapes from the header's config (`agents.learned.spec_from_config`).
+rebuilds their shapes from the header's config (`agents.learned.spec_from_config`). A PPO
+run's (config `agent` 'ppo', `hybridhrl.train.ppo`) holds every seed's actor
+(`agents.ppo.PPOActor`, leaves (S, ...)).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import equinox as eqx
 import jax
 
 from hybridhrl._io import atomic_write_bytes
+from hybridhrl.agents import ppo
 from hybridhrl.agents.learned import (
     LearnedPolicy,
     ensemble_networks,
@@ -161,6 +164,8 @@ def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
         raise CheckpointError(f"checkpoint {str(path)!r} is a training state (for `hybridhrl "
                               "train --resume`); evaluate the run's policy.ckpt or best.ckpt")
     config = header["config"]
+    if config.get("agent") == ppo.AGENT:
+        return _ppo_policy(path, header, seed, ensemble), header
     try:
         like = policy_like(config)
     except (KeyError, TypeError, ValueError) as err:
@@ -176,3 +181,22 @@ def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
         raise ValueError(f"train_seed = {seed} is out of range; the checkpoint holds seeds "
                          f"0 to {seeds - 1}")
     return policy_of(config, seed_slice(nets, seed, seed + 1)), header
+
+
+def _ppo_policy(path, header: dict, seed: int, ensemble: bool):
+    """The greedy `PPOPolicy` of training seed `seed` of PPO policy checkpoint `path`."""
+    config = header["config"]
+    if ensemble:
+        raise ValueError(f"ensemble: checkpoint {str(path)!r} holds PPO actors; an ensemble "
+                         "averages the Q-values of a HybridHRL or DDQN checkpoint's seeds")
+    try:
+        like = ppo.policy_like(config)
+    except (KeyError, TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {str(path)!r} has a config this version cannot "
+                              f"read ({type(err).__name__}: {err})") from None
+    _, actors = load(path, like, kind="policy")
+    seeds = int(config["num_seeds"])
+    if not 0 <= seed < seeds:
+        raise ValueError(f"train_seed = {seed} is out of range; the checkpoint holds seeds "
+                         f"0 to {seeds - 1}")
+    return ppo.policy_of(config, seed_slice(actors, seed, seed + 1))

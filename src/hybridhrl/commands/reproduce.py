@@ -49,7 +49,8 @@ def add_arguments(parser):
     add_scenario_argument(parser, allow_both=True, default="both")
     parser.add_argument("--methods", default=None, metavar="M,M,...",
                         help="methods of the plan to run, comma-separated, among "
-                             f"{','.join(METHODS)} (default: all)")
+                             f"{','.join(METHODS)} (default: all; smoke: all but "
+                             "lookahead and ppo)")
     parser.add_argument("--backend", choices=("local", "ray"), default="local",
                         help="where the runs execute: on this machine, or one Ray task each "
                              "(needs hybridhrl[ray]; default: local)")
@@ -80,7 +81,7 @@ def run(args) -> int:
     out = check_output_dir(args.out or f"reproduce-{args.preset}", what="--out folder")
     episodes = NUM_TEST_CASES if args.episodes is None else args.episodes
     scenarios = tuple(scenarios_of(args.scenario))
-    methods = METHODS if args.methods is None else tuple(
+    methods = None if args.methods is None else tuple(
         m.strip() for m in args.methods.split(",") if m.strip())
     try:
         plan = make_plan(args.preset, args.seeds, scenarios, methods)

@@ -33,6 +33,7 @@ from hybridhrl.commands import (
 )
 from hybridhrl.train.names import EXPLORATION_READINGS, PRESETS
 
+PPO = "ppo"  # the peer learner (hybridhrl.train.ppo), not a TrainConfig agent
 # The files a run leaves in --out: their presence marks a folder as holding a run.
 RUN_FILES = ("state.ckpt", "policy.ckpt", "best.ckpt", "curves.csv", "summary.json",
              "eval.json")
@@ -43,8 +44,11 @@ OWN_OPTIONS = {"scenario": "--scenario", "agent": "--agent", "num_seeds": "--see
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_scenario_argument(p, allow_both=False, default="left-turn")
-    p.add_argument("--agent", default="hybrid2", type=choice_type(AGENTS, "agent"),
-                   metavar="AGENT", help=f"one of {', '.join(AGENTS)} (default: hybrid2)")
+    p.add_argument("--agent", default="hybrid2", type=choice_type(AGENTS + (PPO,), "agent"),
+                   metavar="AGENT", help=f"one of {', '.join(AGENTS)}, or {PPO}: rejax PPO on "
+                   "the behavior level, the peer learner (needs hybridhrl[rl]; --preset "
+                   "smoke, quick or paper, --steps are env steps per seed, --set fields of "
+                   "hybridhrl.train.ppo.PPOConfig) (default: hybrid2)")
     p.add_argument("--preset", default="quick",
                    help=f"{', '.join(PRESETS)} or a path to a JSON config (default: quick)")
     p.add_argument("--seeds", type=int_in(1, 1024), default=None,
@@ -177,7 +181,51 @@ def _check_tensorboard(args) -> None:
         raise UserError(f"--tensorboard needs tensorboardX: {INSTALL_HINT}") from None
 
 
+def run_ppo_command(args) -> int:
+    """`--agent ppo`: rejax PPO's run (train.ppo.run_ppo) into --out."""
+    for flag, given in (("--resume", args.resume), ("--reading", args.reading is not None),
+                        ("--tensorboard", args.tensorboard)):
+        if given:
+            raise UserError(f"{flag} is not available with --agent ppo (rejax trains in one "
+                            "program: no checkpoints to resume, no curves)")
+    if args.out is None:
+        raise UserError("--agent ppo needs --out (the run folder: policy.ckpt, eval.json)")
+    out = check_out(args.out, None, resume=False)
+    try:
+        from hybridhrl.train import ppo
+    except ImportError as err:
+        raise UserError(f"--agent ppo needs the rl extra: pip install 'hybridhrl[rl]' "
+                        f"({err})") from None
+    if args.preset not in ppo.PRESET_STEPS:
+        raise UserError(f"--preset {args.preset!r}: with --agent ppo choose one of "
+                        f"{', '.join(ppo.PRESET_STEPS)}")
+    over = parse_overrides(args.set)
+    _own_option_conflicts(over, args)
+    base = ppo.ppo_preset(args.preset, args.scenario.replace("-", "_"),
+                          args.seeds if args.seeds is not None else 1).to_dict()
+    if args.steps is not None:
+        over["total_steps"] = args.steps
+    config = ppo.from_dict({**base, **over, "network": {**base["network"],
+                                                         **over.get("network", {})}})
+    from hybridhrl.evaluate.seeds import train_seed
+
+    make_dir(out)
+    summary = ppo.run_ppo(config, out, seed=train_seed(0) if args.seed is None else args.seed,
+                          final_eval=not args.no_eval,
+                          log=(lambda *_: None) if args.no_progress else print)
+    print(f"trained ppo on {config.scenario}: {config.num_seeds} seed(s), "
+          f"{summary['env_steps_per_seed']} env steps per seed, {summary['wall_s']:.1f} s "
+          f"({summary['env_steps_per_s']:,.0f} env steps/s in training)")
+    if summary.get("final_eval"):
+        print("  " + _metrics_line(summary["final_eval"], HEADLINE))
+        print("  " + _metrics_line(summary["final_eval"], DETAIL))
+    print(f"  results in {out}")
+    return 0
+
+
 def run(args) -> int:
+    if args.agent == PPO:
+        return run_ppo_command(args)
     if args.resume and args.out is None:
         raise UserError("--resume needs --out (the run folder to continue)")
     config = build_config(args)

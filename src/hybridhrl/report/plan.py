@@ -4,8 +4,10 @@ Every method of the paper's comparison runs on both scenarios: the rule baseline
 not trained), the two- and three-layer HybridHRL agents, flat Double DQN and the two-layer
 agent without heuristic exploration (the ablation), and the two-layer agent with Algorithm 2
 read as the paper's prose has it (`paper_text`: epsilon is the probability of following the
-rule) beside the default reading (`paper_box`: the rule plus Gaussian noise). Each learned
-method trains its N seeds side by side in one process (`hybridhrl train --seeds N`).
+rule) beside the default reading (`paper_box`: the rule plus Gaussian noise). Beside them, two
+references beyond the paper: the look-ahead planner (evaluated) and rejax PPO on the behavior
+level (`train.ppo`). Each learned method trains its N seeds side by side in one process
+(`hybridhrl train --seeds N`; PPO: one vmapped program).
 """
 
 from __future__ import annotations
@@ -14,7 +16,15 @@ import dataclasses
 from pathlib import Path
 
 SCENARIOS = ("left_turn", "go_straight")
-METHODS = ("rule", "hybrid2", "hybrid3", "ddqn", "hybrid2-noheur", "hybrid2-text")
+PAPER_METHODS = ("rule", "hybrid2", "hybrid3", "ddqn", "hybrid2-noheur", "hybrid2-text")
+# Beyond the paper: the look-ahead planner (the causal reference, evaluated like the rule)
+# and rejax PPO on the behavior level (the peer learner, `train.ppo`).
+METHODS = (*PAPER_METHODS, "lookahead", "ppo")
+EVALUATED = ("rule", "lookahead")  # methods evaluated, not trained (a policy name each)
+# The methods a preset runs unless --methods says otherwise: `smoke` (the fast check of the
+# pipeline) leaves out the references beyond the paper (the look-ahead plans for about 13
+# minutes per 500 cases).
+DEFAULT_METHODS = {"smoke": PAPER_METHODS, "quick": METHODS, "paper": METHODS}
 # Methods that are a training agent with config overrides (the rest are agents themselves).
 VARIANTS = {"hybrid2-text": ("hybrid2", {"exploration": {"reading": "paper_text"}})}
 PRESETS = ("smoke", "quick", "paper")
@@ -30,7 +40,9 @@ MIN_REPORTED_SEEDS = 5  # below this, the report says its intervals are indicati
 # How the report names a method (and the paper's row it stands beside, per scenario).
 LABELS = {"rule": "rule", "hybrid2": "HybridHRL 2-layer", "hybrid3": "HybridHRL 3-layer",
           "ddqn": "flat Double DQN", "hybrid2-noheur": "2-layer, no heuristic exploration",
-          "hybrid2-text": "2-layer, Algorithm 2 as the prose reads it (paper_text)"}
+          "hybrid2-text": "2-layer, Algorithm 2 as the prose reads it (paper_text)",
+          "lookahead": "look-ahead planner (causal reference)",
+          "ppo": "rejax PPO, behavior level (peer learner)"}
 PAPER_ROW = {
     "left_turn": {"rule": "Rule", "hybrid2": "HybridHRL"},
     "go_straight": {"rule": "Rule", "hybrid2": "HybridHRL 2-layer",
@@ -49,7 +61,13 @@ class PlannedRun:
 
     @property
     def trains(self) -> bool:
-        return self.method != "rule"
+        return self.method not in EVALUATED
+
+    @property
+    def logs_curves(self) -> bool:
+        """Whether the run writes held-out curves (curves.csv): every method that
+        `hybridhrl train` trains; not PPO, which rejax trains in one program."""
+        return self.trains and self.method != "ppo"
 
     @property
     def agent(self) -> str:
@@ -72,10 +90,12 @@ class PlannedRun:
 
 
 def make_plan(preset: str, seeds: int | None = None, scenarios=SCENARIOS,
-              methods=METHODS) -> tuple[PlannedRun, ...]:
-    """The runs of a reproduction, scenario by scenario in `methods` order."""
+              methods=None) -> tuple[PlannedRun, ...]:
+    """The runs of a reproduction, scenario by scenario in `methods` order (None: the
+    preset's DEFAULT_METHODS)."""
     if preset not in PRESETS:
         raise ValueError(f"preset = {preset!r} must be one of {', '.join(PRESETS)}")
+    methods = DEFAULT_METHODS[preset] if methods is None else methods
     n = DEFAULT_SEEDS[preset] if seeds is None else int(seeds)
     if n < 1:
         raise ValueError(f"seeds = {seeds!r} must be >= 1")

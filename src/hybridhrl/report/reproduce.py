@@ -1,8 +1,10 @@
 """Run a reproduction plan into one folder and write its report.
 
     DIR/reproduce.json        what this folder reproduces: version, preset, seeds, cases, world
-    DIR/runs/<scenario>/rule/eval.json          the rule on the test cases
+    DIR/runs/<scenario>/rule/eval.json          the rule (and the look-ahead) on the test cases
     DIR/runs/<scenario>/<method>/               a `hybridhrl train --out` folder per method
+                                                (PPO: `train.ppo.run_ppo`'s, the same files
+                                                but curves.csv)
     DIR/report.md, DIR/fig_*.png                the tables and figures
 
 Finished runs are reused and an unfinished training resumes from its `state.ckpt`, so an
@@ -114,17 +116,24 @@ def run_done(folder: Path, run: PlannedRun) -> bool:
 
 
 def execute(run: PlannedRun, folder: Path, episodes: int) -> None:
-    """Evaluate the rule, or train (resuming) the learned method, into `folder`. Turns on
+    """Evaluate the rule or the look-ahead, train (resuming) the learned method or train
+    PPO (from the start: its one program has no checkpoints), into `folder`. Turns on
     JAX's persistent compilation cache (a worker process is a fresh interpreter): runs that
     compile the same program (the evaluations of the 2-layer variants, the figures'
     rollouts at other densities) compile it once."""
     enable_compilation_cache()
     folder.mkdir(parents=True, exist_ok=True)
     if not run.trains:
-        doc = evaluate_policy(run.scenario, load_policy("rule", run.scenario),
-                              policy_name="rule", episodes=episodes)
+        doc = evaluate_policy(run.scenario, load_policy(run.method, run.scenario),
+                              policy_name=run.method, episodes=episodes)
         doc.pop("records", None)
         atomic_write_json(folder / "eval.json", doc)
+        return
+    if run.method == "ppo":
+        from hybridhrl.train.ppo import ppo_preset, run_ppo
+
+        run_ppo(ppo_preset(run.preset, run.scenario, run.seeds), folder, seed=train_seed(0),
+                test_cases=episodes, log=lambda *_: None)
         return
     config = load_preset(run.preset, scenario=run.scenario, agent=run.agent,
                          num_seeds=run.seeds, **run.overrides)
@@ -212,7 +221,8 @@ def _plan_policies(plan, runs_dir: Path):
     runs = {(r.scenario, r.method): r for r in plan}
 
     def source(scenario, method):
-        return "rule" if method == "rule" else str(runs_dir / runs[(scenario, method)].folder)
+        run = runs[(scenario, method)]
+        return method if not run.trains else str(runs_dir / run.folder)
 
     best = {s: headline_method(s, {m for (sc, m) in runs if sc == s}) for s in SCENARIOS}
     return runs, source, best
@@ -265,7 +275,7 @@ def write_figures(out: Path, plan, runs_dir: Path, episodes: int) -> list[tuple[
         made += [("fig_lt_succ.png", figures.FIGURES["fig_lt_succ"]),
                   ("fig_lt_reward.png", figures.FIGURES["fig_lt_reward"])]
     gs = {r.label: curve_rows(runs_dir / r.folder) for (s, _), r in runs.items()
-          if s == "go_straight" and r.trains}
+          if s == "go_straight" and r.logs_curves}
     if gs:
         figures.comparison_figure(out / "fig_comparison.png", gs,
                                   "Go straight: held-out success during training")
@@ -368,7 +378,7 @@ def efficiency_section(out: Path, plan) -> list[str]:
              "|---|---|---:|---:|---:|"]
     means = {}
     for r in plan:
-        if not r.trains:
+        if not r.logs_curves:
             continue
         c = efficiency_cells(curve_rows(out / r.folder))
         means[(r.scenario, r.method)] = c["mean_episodes"]

@@ -444,6 +444,15 @@ def check_checkpoint_config(path, config: dict) -> None:
     without it."""
     from hybridhrl.agents.checkpoint import CheckpointError
 
+    if config.get("agent") == "ppo":  # a PPO run's (train.ppo.PPOConfig)
+        from hybridhrl.train.ppo import from_dict as ppo_config
+
+        try:
+            ppo_config(config)
+        except (TypeError, ValueError) as err:
+            raise CheckpointError(f"checkpoint {str(path)!r} has a config this version "
+                                  f"cannot read ({err})") from None
+        return
     known = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = [k for k in config if k not in known | set(REMOVED_OPTIONS)
                | set(REMOVED_IF_INERT)]
