@@ -207,7 +207,10 @@ def test_rejax_ppo_trains_through_the_adapter():
     the trained policy acts. (Beating a random policy's return is not measurable in 2^16
     steps: 64 episodes of each differ by less than their noise.)"""
     rejax = pytest.importorskip("rejax")
-    env, params = hgx.make(IDS[0], action_level="behavior", max_vehicles=SLOTS)
+    # The behavior layer's hybrid reward, with which the thresholds below were measured (the
+    # level's default is the scalar default reward).
+    env, params = hgx.make(IDS[0], action_level="behavior", max_vehicles=SLOTS,
+                           reward_layer="behavior")
     total = 2**16
     algo = rejax.PPO.create(env=env, env_params=params, total_timesteps=total,
                             eval_freq=total, skip_initial_evaluation=True, num_envs=64,

@@ -29,11 +29,13 @@ gymnax >= 1.0, whose `step` applies the time limit itself (`is_truncated`), `ste
 termination alone. rejax treats `done` as the end of the return (no bootstrap through a
 timeout); `info["discount"]` and `info["truncated"]` tell the two apart for learners that do.
 
-Reward (`reward_layer`): the behavior level's reward is the hybrid reward of the behavior
-layer (`hybridhrl.env.rewards.hybrid_reward`, what the hierarchical agents' behavior layer
-learns from); the levels whose action spans several layers (continuous, discrete, waypoint)
-get the env's scalar default reward, as the flat DDQN and the Gymnasium env do. Choose any
-other with `reward_layer=` one of REWARD_LAYERS. `info` holds every one of them
+Reward (`reward_layer`): every level's reward is the env's scalar default reward, as the flat
+DDQN and the Gymnasium env have it: a failure costs the same whichever option is active.
+Choose a layer's hybrid reward (`hybridhrl.env.rewards.hybrid_reward`) with `reward_layer=`
+one of REWARD_LAYERS; beware that the behavior layer's charges a collision to the behavior
+layer only while the proactive option is active, so a learner that picks the option every step
+can go, switch to the conservative option before the impact and never pay for it (rejax PPO
+learned exactly that: docs/experiments.md, "Peer learner"). `info` holds every one of them
 (`reward_behavior`, `reward_throttle`, `reward_steering`, `reward_trajectory`,
 `reward_default`), the event flags and step signals of the Gymnasium env's info, the option
 used, and `discount` (0 where the episode terminated).
@@ -59,7 +61,7 @@ from hybridhrl.env.rewards import hybrid_reward, trajectory_reward
 from hybridhrl.env.state import EnvState
 
 REWARD_LAYERS = ("behavior", "throttle", "steering", "trajectory", "default")
-LEVEL_REWARD = {"continuous": "default", "discrete": "default", "behavior": "behavior",
+LEVEL_REWARD = {"continuous": "default", "discrete": "default", "behavior": "default",
                 "waypoint": "default"}
 _INFO_KEYS = ("collision", "off_road", "timeout", "success", "stuck", "forced_brake",
               "jerk_long", "jerk_lat", "lane_deviation", "min_ttc", "speed", "accel", "steer",

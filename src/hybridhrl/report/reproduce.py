@@ -117,7 +117,8 @@ def run_done(folder: Path, run: PlannedRun) -> bool:
 
 def execute(run: PlannedRun, folder: Path, episodes: int) -> None:
     """Evaluate the rule or the look-ahead, train (resuming) the learned method or train
-    PPO (from the start: its one program has no checkpoints), into `folder`. Turns on
+    PPO (from the start: its one program has no checkpoints; its progress lines go to
+    `folder`/progress.log), into `folder`. Turns on
     JAX's persistent compilation cache (a worker process is a fresh interpreter): runs that
     compile the same program (the evaluations of the 2-layer variants, the figures'
     rollouts at other densities) compile it once."""
@@ -132,8 +133,12 @@ def execute(run: PlannedRun, folder: Path, episodes: int) -> None:
     if run.method == "ppo":
         from hybridhrl.train.ppo import ppo_preset, run_ppo
 
+        def log(line: str) -> None:  # a worker's progress, for `tail -f`
+            with open(folder / "progress.log", "a", encoding="utf-8") as f:
+                f.write(line + "\n")
+
         run_ppo(ppo_preset(run.preset, run.scenario, run.seeds), folder, seed=train_seed(0),
-                test_cases=episodes, log=lambda *_: None)
+                test_cases=episodes, log=log)
         return
     config = load_preset(run.preset, scenario=run.scenario, agent=run.agent,
                          num_seeds=run.seeds, **run.overrides)

@@ -4,10 +4,11 @@
     summary = run_ppo(config, "runs/lt_ppo")       # policy.ckpt, eval*.json, summary.json
 
 What a user of the JAX RL libraries would try first (`hybridhrl.env.gymnax`, the behavior
-level: one of two options each 0.1 s step, the options' controllers drive, the behavior
-layer's hybrid reward), in the world our agents train in (`TRAIN_WORLD`: a forced brake ends
-the training episode as a collision, the `paper` preset's override), with one fixed budget
-per seed and rejax's PPO defaults except the rollout's size (`PPOConfig`). All seeds train
+level: one of two options each 0.1 s step, the options' controllers drive, the env's scalar
+default reward, the adapter's default for that level), in the world our agents train in
+(`TRAIN_WORLD`: a forced brake ends the training episode as a collision, the `paper`
+preset's override), with one fixed budget per seed and rejax's PPO defaults except the
+rollout's size (`PPOConfig`). All seeds train
 side by side in one compiled program (`jax.vmap` over their keys). The shipped policy of a
 seed is its last actor, greedy (`agents.ppo.PPOPolicy`); it is evaluated by the project's
 harness on the test cases, as every other method. No validation-based selection: this is the
