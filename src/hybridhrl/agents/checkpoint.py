@@ -164,10 +164,12 @@ def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
         raise CheckpointError(f"checkpoint {str(path)!r} is a training state (for `hybridhrl "
                               "train --resume`); evaluate the run's policy.ckpt or best.ckpt")
     config = header["config"]
-    if config.get("agent") == ppo.AGENT:
-        return _ppo_policy(path, header, seed, ensemble), header
+    is_ppo = config.get("agent") == ppo.AGENT  # a PPO run's actors (agents.ppo)
+    if is_ppo and ensemble:
+        raise ValueError(f"ensemble: checkpoint {str(path)!r} holds PPO actors; an ensemble "
+                         "averages the Q-values of a HybridHRL or DDQN checkpoint's seeds")
     try:
-        like = policy_like(config)
+        like = (ppo.policy_like if is_ppo else policy_like)(config)
     except (KeyError, TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {str(path)!r} has a config this version cannot "
                               f"read ({type(err).__name__}: {err})") from None
@@ -180,23 +182,5 @@ def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
     if not 0 <= seed < seeds:
         raise ValueError(f"train_seed = {seed} is out of range; the checkpoint holds seeds "
                          f"0 to {seeds - 1}")
-    return policy_of(config, seed_slice(nets, seed, seed + 1)), header
-
-
-def _ppo_policy(path, header: dict, seed: int, ensemble: bool):
-    """The greedy `PPOPolicy` of training seed `seed` of PPO policy checkpoint `path`."""
-    config = header["config"]
-    if ensemble:
-        raise ValueError(f"ensemble: checkpoint {str(path)!r} holds PPO actors; an ensemble "
-                         "averages the Q-values of a HybridHRL or DDQN checkpoint's seeds")
-    try:
-        like = ppo.policy_like(config)
-    except (KeyError, TypeError, ValueError) as err:
-        raise CheckpointError(f"checkpoint {str(path)!r} has a config this version cannot "
-                              f"read ({type(err).__name__}: {err})") from None
-    _, actors = load(path, like, kind="policy")
-    seeds = int(config["num_seeds"])
-    if not 0 <= seed < seeds:
-        raise ValueError(f"train_seed = {seed} is out of range; the checkpoint holds seeds "
-                         f"0 to {seeds - 1}")
-    return ppo.policy_of(config, seed_slice(actors, seed, seed + 1))
+    one = seed_slice(nets, seed, seed + 1)
+    return (ppo.policy_of(config, one) if is_ppo else policy_of(config, one)), header
