@@ -99,14 +99,17 @@ def test_same_key_same_trajectory_different_keys_differ(env):
 def test_vmap_over_keys_matches_single_calls(env):
     params = env.default_params
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
-    obs_b, state_b = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    # Compiled, as they are used (eager op-by-op dispatch of a step compiles ~800 programs).
+    obs_b, state_b = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
     actions = jnp.array([[1.0, 0.0], [-1.0, 0.5], [0.3, -1.0], [0.0, 0.0]])
     step_keys = jax.random.split(jax.random.PRNGKey(4), 4)
-    out_b = jax.vmap(env.step, in_axes=(0, 0, 0, None))(step_keys, state_b, actions, params)
+    out_b = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))(step_keys, state_b, actions,
+                                                                   params)
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
     for i in range(4):
-        obs_i, state_i = env.reset(keys[i], params)
+        obs_i, state_i = reset(keys[i], params)
         np.testing.assert_allclose(obs_b[i], obs_i, rtol=1e-5, atol=1e-6)
-        out_i = env.step(step_keys[i], state_i, actions[i], params)
+        out_i = step(step_keys[i], state_i, actions[i], params)
         np.testing.assert_allclose(out_b[0][i], out_i[0], rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(out_b[2][i], out_i[2], rtol=1e-5, atol=1e-5)
 
@@ -352,7 +355,7 @@ def test_step_batch_equals_vmapped_auto_reset(params_batched):
     else:
         params, p_axis = base, None
     keys0 = jax.random.split(jax.random.PRNGKey(0), batch)
-    _, state0 = jax.vmap(auto.reset, in_axes=(0, p_axis))(keys0, params)
+    _, state0 = jax.jit(jax.vmap(auto.reset, in_axes=(0, p_axis)))(keys0, params)
     v_step = jax.vmap(auto.step, in_axes=(0, 0, 0, p_axis))
 
     def run(use_batch):
