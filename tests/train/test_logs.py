@@ -31,6 +31,8 @@ def read_scalars(run_dir):
 def test_tags():
     assert tb.tag_of("test_success") == "test/success"
     assert tb.tag_of("loss_b") == "loss/b"
+    assert tb.tag_of("qabs_t") == "q/mean_abs_t" and tb.tag_of("qmax_b") == "q/max_abs_b"
+    assert tb.tag_of("td_p") == "td/p"
     assert tb.tag_of("epsilon") == "explore/epsilon"
     assert tb.tag_of("collision") == "train/collision"
 

@@ -72,6 +72,30 @@ def test_option_replay_holds_one_entry_per_finished_option():
     np.testing.assert_allclose(np.asarray(s.option_replay.data.discount)[0, :4], gamma)
 
 
+def test_the_step_replay_knows_where_the_held_option_continues():
+    """option_continues is 1 exactly on the steps after which the hold keeps the option (the
+    lower layers then bootstrap under it): with a hold of 2, the first step of each option."""
+    from tests.train.conftest import tiny_config
+
+    program = make_train(tiny_config(option_hold=2, num_seeds=1))
+    s, _ = program.chunk(program.init(seed_keys(2, 1)))
+    cont = np.asarray(s.replay.data.option_continues)[0, :8].reshape(4, 2)  # (iteration, env)
+    term = np.asarray(s.replay.data.terminated)[0, :8].reshape(4, 2)
+    assert not term.any()  # no episode ends in these 4 steps: the hold alone decides
+    np.testing.assert_array_equal(cont, [[1, 1], [0, 0], [1, 1], [0, 0]])
+    option = np.asarray(s.replay.data.option)[0, :8].reshape(4, 2)
+    np.testing.assert_array_equal(option[[0, 2]], option[[1, 3]])  # held through its 2 steps
+
+
+def test_chunk_metrics_carry_each_layers_q_statistics(program):
+    _, m = program.chunk(program.init(seed_keys(6, 2)))
+    for layer in ("b", "t", "s"):
+        qabs, qmax, td = (np.asarray(m[f"{k}_{layer}"]) for k in ("qabs", "qmax", "td"))
+        assert qabs.shape == (2,) and np.all(np.isfinite(qabs)), layer
+        assert np.all(qmax >= qabs) and np.all(qmax > 0), layer  # a maximum is above the mean
+        assert np.all(td > 0), layer
+
+
 def test_update_alone_is_one_gradient_step_per_seed(program):
     s, _ = program.chunk(program.init(seed_keys(5, 2)))
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
@@ -79,7 +103,8 @@ def test_update_alone_is_one_gradient_step_per_seed(program):
     assert np.asarray(s1.updates).tolist() == (np.asarray(s.updates) + 1).tolist()
     assert not same(s1.nets, s.nets)
     assert same(s1.replay, s.replay) and same(s1.slots, s.slots)  # nothing but learning moves
-    assert set(losses) == {"loss_b", "loss_t", "loss_s"}
+    assert {k for k in losses if k.startswith("loss")} == {"loss_b", "loss_t", "loss_s"}
+    assert set(losses) >= {"qabs_b", "qmax_t", "td_s"}  # each layer's Q statistics
     assert all(np.asarray(v).shape == (2,) for v in losses.values())
     s2, _ = program.update(keys, s)
     assert same(s1.nets, s2.nets)  # a pure function of its keys and state

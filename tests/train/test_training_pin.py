@@ -44,7 +44,10 @@ def test_smoke_training_gives_the_pinned_metrics_and_networks():
     got = fingerprint()
     assert got["steps"] == want["steps"] and got["updates"] == want["updates"]
     for i, (g, w) in enumerate(zip(got["chunks"], want["chunks"], strict=True)):
-        assert g == w, f"chunk {i}: " + ", ".join(k for k in w if g.get(k) != w[k])
+        # Metrics added after the pin was written (diagnostics) are not results: the pinned
+        # ones must all be there and equal.
+        assert {k: g.get(k) for k in w} == w, \
+            f"chunk {i}: " + ", ".join(k for k in w if g.get(k) != w[k])
     assert got["nets_sha256"] == want["nets_sha256"]
 
 

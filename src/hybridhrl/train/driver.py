@@ -40,6 +40,7 @@ from hybridhrl.train.config import TrainConfig
 from hybridhrl.train.logs import TensorBoardLog, write_csv
 from hybridhrl.train.loop import (
     LAYER_KEYS,
+    LEARNING_STATS,
     TrainProgram,
     TrainState,
     make_train,
@@ -67,7 +68,7 @@ def chunk_rows(metrics: dict, chunk: int, config: TrainConfig, wall: float) -> l
         for k in LAYER_KEYS:
             row[k] = float(m[k][s]) / den
         for k in m:
-            if k.startswith("loss"):
+            if k.startswith(LEARNING_STATS):
                 row[k] = float(m[k][s])
         rows.append(row)
     return rows
@@ -86,6 +87,37 @@ def validation_score(metrics: dict) -> float:
     """Model-selection score on the validation cases: the safe-success rate (a success that
     forced no hard brake: what success means on a road), ties broken by the mean return."""
     return float(metrics["safe_success"]) + 1e-4 * float(metrics["return"])
+
+
+# ---------------------------------------------------------------------------- divergence
+DIVERGENCE_FACTOR = 100.0  # a chunk's loss this many times the median of the earlier ones
+DIVERGENCE_HISTORY = 3  # earlier chunks needed before a loss is judged
+
+
+def diverging(rows: list[dict], new_rows: list[dict]) -> list[tuple[int, str, float, float]]:
+    """(seed, loss column, this chunk's loss, median of the seed's earlier chunks) for every
+    layer loss of `new_rows` (one chunk's rows) above DIVERGENCE_FACTOR times the median of
+    that seed's earlier chunks in `rows` (at least DIVERGENCE_HISTORY of them, all positive):
+    what a Q-network whose targets run away looks like in curves.csv."""
+    out = []
+    for row in new_rows:
+        earlier = [r for r in rows if r["seed"] == row["seed"]]
+        if len(earlier) < DIVERGENCE_HISTORY:
+            continue
+        for k, v in row.items():
+            past = [r[k] for r in earlier if r.get(k) is not None and r[k] > 0]
+            if not k.startswith("loss") or len(past) < DIVERGENCE_HISTORY:
+                continue
+            median = float(np.median(past))
+            if v > DIVERGENCE_FACTOR * median:
+                out.append((int(row["seed"]), k, float(v), median))
+    return out
+
+
+def divergence_warning(chunk: int, seed: int, loss: str, value: float, median: float) -> str:
+    return (f"warning: seed {seed}: {loss} = {value:.3g} in chunk {chunk} is "
+            f"{value / median:.0f}x the median of its earlier chunks ({median:.3g}): the "
+            "layer's Q-values may be diverging (curves.csv: qabs_*, qmax_*, td_*)")
 
 
 # ---------------------------------------------------------------------------- model selection
@@ -273,7 +305,7 @@ def run_training(config: TrainConfig, out_dir=None, *, seed: int = 0, resume: bo
         program = make_train(config) if program is None else program
         out = Path(out_dir) if out_dir is not None else None
         p = _start(program, out, seed, resume, log)
-        p, wall = _train_chunks(program, out, p, progress, max_chunks, tb)
+        p, wall = _train_chunks(program, out, p, progress, max_chunks, tb, log)
         return _finish(program, out, p, wall, final_eval, test_cases)
     finally:
         if tb is not None:
@@ -293,11 +325,13 @@ def _start(program: TrainProgram, out: Path | None, seed: int, resume: bool, log
                     best=None)
 
 
-def _train_chunks(program: TrainProgram, out, p: Progress, show: bool, max_chunks, tb):
-    """Run the remaining chunks (at most `max_chunks`); returns (progress, wall seconds)."""
+def _train_chunks(program: TrainProgram, out, p: Progress, show: bool, max_chunks, tb, log):
+    """Run the remaining chunks (at most `max_chunks`); returns (progress, wall seconds).
+    A layer loss that diverges (`diverging`) is warned about once per seed and layer."""
     c = program.config
     wall0 = time.time()
     bar = None
+    warned = set()
     if show:
         from tqdm import tqdm
 
@@ -311,6 +345,11 @@ def _train_chunks(program: TrainProgram, out, p: Progress, show: bool, max_chunk
             state, metrics = program.chunk(p.state)
             metrics = jax.device_get(metrics)
             rows = chunk_rows(metrics, chunk, c, time.time() - wall0)
+            for seed, loss, value, median in diverging(p.rows, rows):
+                if (seed, loss) not in warned:
+                    warned.add((seed, loss))
+                    (bar.write if bar is not None else log)(
+                        divergence_warning(chunk, seed, loss, value, median))
             best = p.best
             last = chunk == c.num_chunks - 1
             if c.eval_every and ((chunk + 1) % c.eval_every == 0 or last):

@@ -4,9 +4,10 @@
 TensorBoard: one run folder per seed (`LOG_DIR/seed{s}`), so TensorBoard overlays the seeds;
 the x axis is the environment steps per seed. Tags: `train/<outcome or reward>`,
 `test/<metric>` (held-out evaluations: every `evaluate.metrics` key, e.g. `test/success`,
-`test/forced_brake`, `test/safe_success`, `test/comfortable`), `loss/<layer>`,
-`explore/epsilon`. The rows are `curves.csv`'s (hybridhrl.train.driver.chunk_rows), so an old
-run can be exported after the fact:
+`test/forced_brake`, `test/safe_success`, `test/comfortable`), `loss/<layer>`, the
+layer's Q statistics `q/mean_abs_<layer>`, `q/max_abs_<layer>` and `td/<layer>` (mean |TD
+error|), `explore/epsilon`. The rows are `curves.csv`'s (hybridhrl.train.driver.chunk_rows),
+so an old run can be exported after the fact:
 
     hybridhrl tensorboard runs/lt          # -> runs/lt/tensorboard/seed*/
     tensorboard --logdir runs/lt/tensorboard
@@ -56,6 +57,9 @@ def tag_of(column: str) -> str:
         return "test/" + column[len("test_"):]
     if column.startswith("loss"):
         return "loss/" + (column[len("loss_"):] or "total")
+    for prefix, tag in (("qabs_", "q/mean_abs_"), ("qmax_", "q/max_abs_"), ("td_", "td/")):
+        if column.startswith(prefix):
+            return tag + column[len(prefix):]
     if column == "epsilon":
         return "explore/epsilon"
     return "train/" + column

@@ -19,8 +19,8 @@ Targets (per network, each with its own reward, paper eq. 3-4):
                     Q^b'(s', argmax Q^b(s'))   (eq. 4: undiscounted inside the option, one
                     gamma per behavior decision; s' is the state where the option ended)
   throttle    Y^t = r^t + gamma (1 - term) Q^t'(s', b', argmax Q^t(s', b')), with b' the
-                    online greedy option at s' (likewise steering; three-layer trajectory
-                    with r^p)
+                    option in force at s': the held option while it is held, else the online
+                    greedy option at s' (likewise steering; three-layer trajectory with r^p)
   flat DDQN   Y   = r + gamma (1 - term) Q'(s', argmax Q(s'))
 Truncation (reaching max_steps) is not termination: its target bootstraps.
 
@@ -50,10 +50,13 @@ from hybridhrl.env.rewards import OUTCOMES, hybrid_reward, trajectory_reward
 from hybridhrl.evaluate.rollout import EpisodeRecord, case_keys, episode_batch
 from hybridhrl.train import exploration as ex
 from hybridhrl.train.config import TrainConfig
-from hybridhrl.train.losses import double_q_learning, huber_loss
+from hybridhrl.train.losses import bootstrap_option, double_q_learning, huber_loss
 from hybridhrl.train.replay import Replay, add_batch, add_where, init_replay, sample
 
 LAYER_KEYS = ("r_behavior", "r_throttle", "r_steering", "r_trajectory")
+# Per-layer learning statistics of the chunk metrics (`layer_stats`, `reduce_chunk`): the
+# Huber loss, mean and largest |Q|, mean |TD error|; suffixed with the layer (`loss_b`, ...).
+LEARNING_STATS = ("loss", "qabs_", "qmax_", "td_")
 
 
 class Transition(eqx.Module):
@@ -71,6 +74,7 @@ class Transition(eqx.Module):
     r: jnp.ndarray  # scaled scalar env reward (flat DDQN)
     next_obs: jnp.ndarray  # (..., D) observation after the step (the episode's last if it ended)
     terminated: jnp.ndarray  # float32 1 on a true termination (not on truncation)
+    option_continues: jnp.ndarray  # float32 1 when the option is still held at next_obs
 
 
 class OptionTransition(eqx.Module):
@@ -186,7 +190,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
         obs = jnp.zeros((spec.obs_size,), jnp.float32)
         f, i = jnp.float32(0), jnp.int32(0)
         return Transition(obs=obs, option=i, throttle=i, steer=i, waypoint=i, r_b=f, r_t=f,
-                          r_s=f, r_p=f, r=f, next_obs=obs, terminated=f)
+                          r_s=f, r_p=f, r=f, next_obs=obs, terminated=f, option_continues=f)
 
     def example_option_transition() -> OptionTransition:
         obs = jnp.zeros((spec.obs_size,), jnp.float32)
@@ -267,7 +271,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
             obs=slots.obs, option=option, throttle=d.throttle, steer=d.steer,
             waypoint=d.waypoint, r_b=k * hr["behavior"], r_t=k * hr["throttle"],
             r_s=k * hr["steering"], r_p=k * r_p, r=k * r, next_obs=info.final_obs,
-            terminated=termf)
+            terminated=termf, option_continues=(~option_ends).astype(jnp.float32))
         option_transition = OptionTransition(obs=b_obs, option=option, reward=k * b_acc,
                                              discount=b_disc * (1.0 - termf),
                                              next_obs=info.final_obs)
@@ -299,29 +303,36 @@ def make_train(config: TrainConfig) -> TrainProgram:
         """Sum of the layers' Huber TD losses, and each one by name."""
         disc = c.gamma * (1.0 - batch.terminated)
         s, s2 = batch.obs, batch.next_obs
-        losses = {}
+        losses, stats = {}, {}
         b = b_next = None
         if arch.has_options:
             ob = option_batch
-            td_b = double_q_learning(jax.vmap(nets.behavior)(ob.obs), ob.option, ob.reward,
-                                     ob.discount, jax.vmap(target.behavior)(ob.next_obs),
+            q_b = jax.vmap(nets.behavior)(ob.obs)
+            td_b = double_q_learning(q_b, ob.option, ob.reward, ob.discount,
+                                     jax.vmap(target.behavior)(ob.next_obs),
                                      jax.vmap(nets.behavior)(ob.next_obs))
             losses["loss_b"] = hub(td_b).mean()
-            # The lower layers bootstrap under the option the behavior layer would pick next.
-            b_next = jax.lax.stop_gradient(jnp.argmax(jax.vmap(nets.behavior)(s2), axis=-1))
+            stats.update(layer_stats("loss_b", q_b, td_b))
+            # The lower layers bootstrap under the option in force at s': the held one while
+            # it is held, else the one the behavior layer would pick there.
+            b_next = bootstrap_option(batch.option, batch.option_continues,
+                                      jax.vmap(nets.behavior)(s2))
             b = batch.option
         for layer in arch.layers:
             net, tgt = getattr(nets, layer.net), getattr(target, layer.net)
             now, nxt = ((s, b), (s2, b_next)) if layer.conditioned else ((s,), (s2,))
-            td = double_q_learning(jax.vmap(net)(*now), layer.choice(spec, batch),
+            q_now = jax.vmap(net)(*now)
+            td = double_q_learning(q_now, layer.choice(spec, batch),
                                    getattr(batch, layer.reward), disc, jax.vmap(tgt)(*nxt),
                                    jax.vmap(net)(*nxt))
             losses[layer.loss] = hub(td).mean()
-        return sum(losses.values()), losses
+            stats.update(layer_stats(layer.loss, q_now, td))
+        return sum(losses.values()), {**losses, **stats}
 
     def aux_zero():
         names = (["loss_b"] if arch.has_options else []) + [layer.loss for layer in arch.layers]
-        return {n: jnp.float32(0.0) for n in names}
+        return {k: jnp.float32(0.0) for n in names
+                for k in (n, *layer_stats(n, jnp.zeros((1, 1)), jnp.zeros((1,))))}
 
     def update(key, state: TrainState):
         k_step, k_option = jax.random.split(key)
@@ -369,7 +380,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
     def chunk_one(state: TrainState):
         """`chunk_steps` iterations; metrics summed over the chunk (losses averaged)."""
         state, m = jax.lax.scan(iteration, state, None, length=c.chunk_steps)
-        out = {k: (v.mean() if k.startswith("loss") else v.sum()) for k, v in m.items()}
+        out = {k: reduce_chunk(k, v) for k, v in m.items()}
         out["epsilon"] = state.explore.epsilon if c.heuristic else ex.linear_epsilon(
             state.step, e.greedy_eps_start, e.greedy_eps_end, e.greedy_decay_steps)
         out["total_episodes"] = state.explore.episodes
@@ -394,6 +405,27 @@ def make_train(config: TrainConfig) -> TrainProgram:
                         init=jax.jit(jax.vmap(init_one)), chunk=jax.jit(jax.vmap(chunk_one)),
                         train=jax.jit(train), update=jax.jit(jax.vmap(update)),
                         validate=eqx.filter_jit(validate))
+
+
+def layer_stats(loss_name: str, q, td) -> dict:
+    """A layer's learning diagnostics on one batch, named after its loss (`loss_t` ->
+    `qabs_t`, ...): the mean and the largest |Q| over the batch's Q-values `q` (batch, A) and
+    the mean |TD error| of `td` (batch,)."""
+    layer = loss_name[len("loss_"):]
+    a = jax.lax.stop_gradient(jnp.abs(q))
+    return {f"qabs_{layer}": a.mean(), f"qmax_{layer}": a.max(),
+            f"td_{layer}": jax.lax.stop_gradient(jnp.abs(td)).mean()}
+
+
+def reduce_chunk(name: str, values):
+    """A chunk's metric from its per-iteration values: the largest |Q| is the chunk's
+    maximum, every other learning statistic (losses, mean |Q|, mean |TD|) its mean, and the
+    counts (episodes, outcomes, rewards) their sum."""
+    if name.startswith("qmax_"):
+        return values.max()
+    if name.startswith(LEARNING_STATS):
+        return values.mean()
+    return values.sum()
 
 
 def seed_keys(seed: int, num_seeds: int):
