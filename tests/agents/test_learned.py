@@ -167,3 +167,35 @@ def test_spec_from_a_training_config_matches_the_trainer():
     assert s.grid.lookahead == cfg.network.lookahead and s.stopping_rule
     assert spec_from_config(load_preset("smoke", agent="hybrid2-noheur").to_dict()
                             ).architecture == "hybrid2"
+
+
+def test_comfort_controller_bounds_the_two_layer_throttle_and_is_in_the_spec(scene):
+    """Under `controller: comfort` the throttle bin is the acceleration it commands, moved at
+    most jerk_limit * dt from the ego's last one and capped at accel_limit; a rollout of fresh
+    networks commands no acceleration change above 3 m/s^3."""
+    from hybridhrl.control.pid import CONTROLLERS
+    from hybridhrl.evaluate import rollout
+    from hybridhrl.train.config import load_preset
+
+    env, params, _, state = scene
+    comfort = spec("hybrid2", controller="comfort")
+    assert comfort.ctrl == CONTROLLERS["comfort"]
+    cfg = load_preset("smoke", agent="hybrid2", controller="comfort").to_dict()
+    assert spec_from_config(cfg).controller == "comfort"
+    old = {k: v for k, v in cfg.items() if k != "controller"}  # written before the field
+    assert spec_from_config(old).controller == "paper"
+    with pytest.raises(ValueError, match="AgentSpec.controller"):
+        spec("hybrid2", controller="smooth")
+    d = Decision(option=jnp.int32(1), throttle=jnp.int32(8), steer=jnp.int32(4),
+                 waypoint=jnp.int32(0))
+    rest = eqx.tree_at(lambda s: s.ego.accel, state, jnp.float32(0.0))
+    full = TWO_LAYER.action(comfort, d, rest, params, comfort.ctrl)
+    assert float(full[0]) * params.ego.max_accel == pytest.approx(0.3)  # 3 m/s^3 x 0.1 s
+    pol = LearnedPolicy(nets=init_networks(jax.random.PRNGKey(5), comfort), spec=comfort)
+    _, trace = rollout.rollout(env, pol, params, rollout.case_keys(episodes=2), trajectory=True)
+    v, alive, dt = np.asarray(trace.speed), np.asarray(trace.alive), float(params.dt)
+    jerk = np.abs(np.diff(v, n=2, axis=1)) / dt**2  # speed's second difference
+    # A stop ends the braking at once (no bound there): judge the steps while moving.
+    judged = alive[:, 2:] & (v[:, :-2] > 0.5) & (v[:, 1:-1] > 0.5) & (v[:, 2:] > 0.5)
+    assert judged.sum() > 20
+    assert np.max(np.where(judged, jerk, 0.0)) <= 3.0 + 1e-2

@@ -9,8 +9,10 @@ import pytest
 
 from hybridhrl.agents.rule import RulePolicy, RuleThresholds
 from hybridhrl.control.pid import (
+    CONTROLLERS,
     ControllerParams,
     accel_to_throttle,
+    limit_throttle,
     speed_control,
     steer_to_point,
     track_waypoint,
@@ -69,3 +71,35 @@ def test_tracks_left_turn_arc_on_free_road():
     lat = np.abs(np.asarray(lat))[alive]
     assert lat.max() < ARC_BOUND, lat.max()
     assert not np.asarray(rec["off_road"]).any()
+
+
+def test_limit_throttle_bounds_the_commanded_acceleration_and_its_change():
+    p, c = EgoParams(), CONTROLLERS["comfort"]  # 2.0 m/s^2, 3 m/s^3
+    dt = 0.1
+    ego = with_fields(make_ego(0.0, 0.0, 0.0, 5.0), accel=jnp.float32(1.0))
+    # Full throttle asks 3 m/s^2: from 1.0 it may rise by 0.3 -> 1.3 m/s^2 = 1.3 / 3 input.
+    assert float(limit_throttle(ego, jnp.float32(1.0), p, c, dt)) == pytest.approx(1.3 / 3)
+    # Full brake asks -7 m/s^2: from 1.0 it may fall by 0.3 -> 0.7 m/s^2.
+    assert float(limit_throttle(ego, jnp.float32(-1.0), p, c, dt)) == pytest.approx(0.7 / 3)
+    # Inside the band the input passes unchanged (1.1 m/s^2).
+    assert float(limit_throttle(ego, jnp.float32(1.1 / 3), p, c, dt)) == pytest.approx(1.1 / 3)
+    fast = with_fields(ego, accel=jnp.float32(1.9))
+    assert float(limit_throttle(fast, jnp.float32(1.0), p, c, dt)) == pytest.approx(2.0 / 3)
+
+
+def test_the_paper_controller_is_the_default_and_comfort_only_tightens_the_speed_loop():
+    assert CONTROLLERS["paper"] == ControllerParams()
+    p, dt = EgoParams(), 0.1
+    ego = make_ego(0.0, 0.0, 0.0, 0.0)
+    paper = float(speed_control(ego, 15.0, p, CONTROLLERS["paper"], dt))
+    comfort = float(speed_control(ego, 15.0, p, CONTROLLERS["comfort"], dt))
+    assert paper == pytest.approx(2.0 / 3)  # jerk 20 m/s^3 over 0.1 s
+    assert comfort == pytest.approx(0.3 / 3)  # jerk 3 m/s^3
+
+
+def with_fields(module, **kw):
+    import equinox as eqx
+
+    for name, value in kw.items():
+        module = eqx.tree_at(lambda m, n=name: getattr(m, n), module, value)
+    return module

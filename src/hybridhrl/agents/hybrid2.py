@@ -18,6 +18,7 @@ from hybridhrl.agents.spec import (
     option_epsilon_decision,
 )
 from hybridhrl.control.options import CONSERVATIVE, NUM_OPTIONS, option_action
+from hybridhrl.control.pid import limit_throttle
 
 
 class HybridNets2(eqx.Module):
@@ -49,11 +50,14 @@ class TwoLayer:
         """(throttle, steering) of the bins. With `spec.stopping_rule` the throttle under the
         conservative option is at most that option's controller's: WAIT still holds at its
         stopping point and FOLLOW keeps its gap, whatever bin is picked (it may brake
-        harder)."""
+        harder). Under the `comfort` controller the bin is the acceleration it commands,
+        bounded by the controller's acceleration and jerk limits."""
         t = bin_values(spec.throttle_bins)[d.throttle]
         if spec.stopping_rule:
             cap = option_action(spec.scenario, CONSERVATIVE, env_state, env_params, ctrl)[0]
             t = jnp.where(d.option == CONSERVATIVE, jnp.minimum(t, cap), t)
+        if spec.controller != "paper":
+            t = limit_throttle(env_state.ego, t, env_params.ego, ctrl, env_params.dt)
         s = bin_values(spec.steer_bins)[d.steer]
         return jnp.stack([t, s]).astype(jnp.float32)
 

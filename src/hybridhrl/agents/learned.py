@@ -61,6 +61,7 @@ def spec_from_config(config: dict) -> AgentSpec:
                           speed_levels=tuple(net["speed_levels"]), lookahead=net["lookahead"]),
         option_hold=int(config["option_hold"]),
         stopping_rule=bool(config["stopping_rule"]),
+        controller=str(config.get("controller", "paper")),  # older runs: the paper's
     )
 
 
@@ -69,7 +70,9 @@ class LearnedPolicy(eqx.Module):
 
     nets: eqx.Module
     spec: AgentSpec = eqx.field(static=True)
-    ctrl: ControllerParams = ControllerParams()
+    # The controllers it drives with; None: the spec's setting (`AgentSpec.ctrl`). Given only
+    # to drive an older world's controllers (the v1 checkpoints' test).
+    ctrl: ControllerParams | None = None
     name: str = eqx.field(static=True, default="hybrid")
     # The observation mode the networks read (hybridhrl.env.observation); evaluation builds
     # the env with it.
@@ -89,5 +92,6 @@ class LearnedPolicy(eqx.Module):
         else:
             option = i32(NO_OPTION)
         d = arch.greedy(self.spec, self.nets, obs, option)
-        action = arch.action(self.spec, d, env_state, env_params, self.ctrl)
+        ctrl = self.spec.ctrl if self.ctrl is None else self.ctrl
+        action = arch.action(self.spec, d, env_state, env_params, ctrl)
         return make_output(action, option, arch.output_waypoint(d)), (held, left)

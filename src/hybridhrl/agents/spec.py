@@ -15,6 +15,7 @@ import jax.numpy as jnp
 
 from hybridhrl.agents.names import ARCHITECTURES
 from hybridhrl.control.options import NUM_OPTIONS
+from hybridhrl.control.pid import CONTROLLERS, ControllerParams
 from hybridhrl.control.waypoints import WaypointGrid, num_waypoints
 
 
@@ -32,6 +33,10 @@ class AgentSpec:
       option_hold: N, steps a behavior option is held (N-step option return, paper eq. 4).
       stopping_rule: two-layer only: under the conservative option the learned throttle is
         capped by that option's controller, so WAIT holds at its stopping point.
+      controller: the controller setting the agent drives with (`control.pid.CONTROLLERS`):
+        'paper', or 'comfort', under which the options' and the waypoint layer's speed loops
+        are bounded to nuPlan's comfort and the two-layer throttle bin is read as the
+        acceleration it commands and bounded the same way (`control.pid.limit_throttle`).
     """
 
     architecture: str
@@ -43,11 +48,20 @@ class AgentSpec:
     grid: WaypointGrid = WaypointGrid()
     option_hold: int = 1
     stopping_rule: bool = False
+    controller: str = "paper"
 
     def __post_init__(self):
         if self.architecture not in ARCHITECTURES:
             raise ValueError(f"AgentSpec.architecture = {self.architecture!r}; choose one of "
                              f"{list(ARCHITECTURES)}")
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"AgentSpec.controller = {self.controller!r}; choose one of "
+                             f"{list(CONTROLLERS)}")
+
+    @property
+    def ctrl(self) -> ControllerParams:
+        """The controller setting named by `controller`."""
+        return CONTROLLERS[self.controller]
 
     @property
     def num_waypoints(self) -> int:

@@ -77,6 +77,21 @@ def accel_to_throttle(accel, ego_params: EgoParams):
     return jnp.clip(u, -1.0, 1.0)
 
 
+def bound_accel(acc, ego: EgoState, ctrl: ControllerParams, dt):
+    """Commanded acceleration `acc` [m/s^2] within the controller's bounds: at most
+    `jerk_limit * dt` from the ego's last acceleration, and at most `accel_limit`."""
+    step = ctrl.jerk_limit * dt
+    return jnp.clip(acc, ego.accel - step, jnp.minimum(ego.accel + step, ctrl.accel_limit))
+
+
+def limit_throttle(ego: EgoState, throttle, ego_params: EgoParams, ctrl: ControllerParams, dt):
+    """A throttle/brake input in [-1, 1] read as the acceleration it commands and bounded as
+    the speed controller bounds its own (`bound_accel`)."""
+    acc = jnp.where(throttle >= 0.0, throttle * ego_params.max_accel,
+                    throttle * ego_params.max_brake)
+    return accel_to_throttle(bound_accel(acc, ego, ctrl, dt), ego_params)
+
+
 def speed_control(ego: EgoState, target_speed, ego_params: EgoParams, ctrl: ControllerParams,
                   dt):
     """Throttle/brake input in [-1, 1] driving the speed towards `target_speed` [m/s]."""
@@ -84,8 +99,7 @@ def speed_control(ego: EgoState, target_speed, ego_params: EgoParams, ctrl: Cont
     # Asked to stop: brake at least STOP_DECEL instead of decaying exponentially to rest.
     stop = target_speed <= STOP_SPEED
     acc = jnp.where(stop, jnp.minimum(acc, -STOP_DECEL), acc)
-    step = ctrl.jerk_limit * dt
-    acc = jnp.clip(acc, ego.accel - step, jnp.minimum(ego.accel + step, ctrl.accel_limit))
+    acc = bound_accel(acc, ego, ctrl, dt)
     # Hold the brake at standstill when asked to stop (no creeping from the rate limit).
     acc = jnp.where(stop, jnp.minimum(acc, 0.0), acc)
     return accel_to_throttle(acc, ego_params)
@@ -101,3 +115,10 @@ def track_waypoint(ego: EgoState, waypoint, ego_params: EgoParams, ctrl: Control
 
 # The v1 world's option controllers (before the go-straight merge fix of issue 14).
 V1_CONTROLLER = ControllerParams(follow_min_gap=5.0, merge_lookahead_min=9.0)
+
+# The named controller settings an agent drives with (`TrainConfig.controller`): the paper's
+# (every option's own controller as DESIGN.md §3 has it) and `comfort`, whose commanded
+# acceleration stays inside nuPlan's comfort bounds (at most 2.0 m/s^2, changing at most
+# 3 m/s^3; the look-ahead planner's; docs/experiments.md, Look-ahead planner).
+CONTROLLERS = {"paper": ControllerParams(),
+               "comfort": ControllerParams(accel_limit=2.0, jerk_limit=3.0)}

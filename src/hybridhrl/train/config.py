@@ -20,6 +20,7 @@ import numpy as np
 from hybridhrl._checks import check_choice, check_int, check_range
 from hybridhrl._io import CONFIG_DIR
 from hybridhrl.agents.names import AGENT_ARCHITECTURE, AGENTS, HEURISTIC_AGENTS
+from hybridhrl.control.pid import CONTROLLERS
 from hybridhrl.env.params import OBSERVATION_MODES, default_params, param_names
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 from hybridhrl.train.names import EXPLORATION_READINGS, PRESETS
@@ -197,6 +198,12 @@ class TrainConfig:
         target's time to reach that point; hybridhrl.env.observation).
       reward_scale: factor on every reward before learning (Q-values stay O(10)); the logged
         rewards are unscaled.
+      controller: the controller setting the agent drives with (`control.pid.CONTROLLERS`):
+        'paper' (the options' controllers as the paper has them; the two-layer throttle
+        applied as chosen) or 'comfort' (the options' and the waypoint layer's commanded
+        acceleration at most 2.0 m/s^2 and changing at most 3 m/s^3, nuPlan's comfort; the
+        two-layer throttle bin read as the acceleration it commands and bounded the same way).
+        The rule that the heuristic exploration follows drives with it too.
       network: `NetworkConfig`.
       exploration: `ExplorationConfig`.
     """
@@ -227,6 +234,7 @@ class TrainConfig:
     env_overrides: Any = dataclasses.field(default_factory=dict)
     observation: str = "paper"
     reward_scale: float = 0.1
+    controller: str = "paper"
     network: NetworkConfig = NetworkConfig()
     exploration: ExplorationConfig = ExplorationConfig()
 
@@ -261,6 +269,7 @@ class TrainConfig:
         _real(o, "gamma", self.gamma, 0.0, 1.0)
         _real(o, "huber_delta", self.huber_delta, 0.0, 1e6, low_open=True)
         check_choice(o, "observation", self.observation, OBSERVATION_MODES)
+        check_choice(o, "controller", self.controller, tuple(CONTROLLERS))
         _real(o, "reward_scale", self.reward_scale, 0.0, 1e6, low_open=True)
         object.__setattr__(self, "network", _sub_config(o, "network", self.network,
                                                         NetworkConfig))

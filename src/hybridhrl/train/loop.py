@@ -145,7 +145,7 @@ class TrainProgram:
 
     def policy(self, nets) -> LearnedPolicy:
         """The greedy policy of one seed's networks."""
-        return LearnedPolicy(nets=nets, spec=self.spec, ctrl=self.ctrl, name=self.config.agent,
+        return LearnedPolicy(nets=nets, spec=self.spec, name=self.config.agent,
                              observation=self.config.observation)
 
 
@@ -176,7 +176,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
     spec = agent_spec(c)
     arch = architecture(spec)
     thresholds = tuned_thresholds(c.scenario)
-    ctrl = ControllerParams()
+    ctrl = spec.ctrl
     optimizer = optax.adam(c.learning_rate)
     noise = ExplorationNoise(e.action_noise, e.waypoint_noise_lateral, e.waypoint_noise_speed)
     hub = partial(huber_loss, delta=c.huber_delta)
@@ -396,7 +396,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
 
     def validate(nets, keys) -> EpisodeRecord:
         program_policy = lambda n: LearnedPolicy(  # noqa: E731
-            nets=n, spec=spec, ctrl=ctrl, name=c.agent, observation=c.observation)
+            nets=n, spec=spec, name=c.agent, observation=c.observation)
         return eqx.filter_vmap(
             lambda n: episode_batch(env, program_policy(n), eval_params, keys, max_steps))(nets)
 
