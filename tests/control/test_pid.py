@@ -103,3 +103,24 @@ def with_fields(module, **kw):
     for name, value in kw.items():
         module = eqx.tree_at(lambda m, n=name: getattr(m, n), module, value)
     return module
+
+
+def test_bound_steer_limits_yaw_and_lateral_acceleration_and_is_exact_when_inert():
+    from hybridhrl.control.pid import bound_steer
+
+    p, dt = EgoParams(), 0.1
+    ego = make_ego(0.0, 0.0, 0.0, 10.0)  # straight ahead at 10 m/s, steer 0
+    comfort = CONTROLLERS["comfort"]  # 1.5 rad/s^2, 4.0 m/s^2
+    # A full left command may move tan(delta) by 1.5 * 2.7 * 0.1 / 10 = 0.0405 in one step.
+    got = float(bound_steer(ego, jnp.float32(1.0), p, comfort, dt))
+    assert got * p.max_steer == pytest.approx(np.arctan(0.0405), rel=1e-5)
+    # Already steering: the curve's lateral acceleration v^2 tan(delta) / L is capped at 4.
+    turning = with_fields(ego, steer=jnp.float32(0.3))
+    got = float(bound_steer(turning, jnp.float32(1.0), p, comfort, dt))
+    assert 10.0**2 * np.tan(got * p.max_steer) / p.wheelbase == pytest.approx(4.0, rel=1e-5)
+    # Inside both bounds, and under the paper's (inert) bounds, the input passes bit for bit.
+    small = jnp.float32(0.01)
+    assert float(bound_steer(ego, small, p, comfort, dt)) == float(small)
+    for u in (-1.0, -0.37, 0.0, 0.61, 1.0):
+        u = jnp.float32(u)
+        assert float(bound_steer(turning, u, p, CONTROLLERS["paper"], dt)) == float(u)

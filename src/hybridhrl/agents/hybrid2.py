@@ -18,7 +18,7 @@ from hybridhrl.agents.spec import (
     option_epsilon_decision,
 )
 from hybridhrl.control.options import CONSERVATIVE, NUM_OPTIONS, option_action
-from hybridhrl.control.pid import limit_throttle
+from hybridhrl.control.pid import bound_steer, limit_throttle
 
 
 class HybridNets2(eqx.Module):
@@ -50,15 +50,18 @@ class TwoLayer:
         """(throttle, steering) of the bins. With `spec.stopping_rule` the throttle under the
         conservative option is at most that option's controller's: WAIT still holds at its
         stopping point and FOLLOW keeps its gap, whatever bin is picked (it may brake
-        harder). Under the `comfort` controller the bin is the acceleration it commands,
-        bounded by the controller's acceleration and jerk limits."""
+        harder). Under the `comfort` controller the throttle bin is the acceleration it
+        commands, bounded by the controller's acceleration and jerk limits, and the steering
+        bin is bounded by its yaw and lateral acceleration limits (`control.pid`)."""
         t = bin_values(spec.throttle_bins)[d.throttle]
         if spec.stopping_rule:
             cap = option_action(spec.scenario, CONSERVATIVE, env_state, env_params, ctrl)[0]
             t = jnp.where(d.option == CONSERVATIVE, jnp.minimum(t, cap), t)
-        if spec.controller != "paper":
-            t = limit_throttle(env_state.ego, t, env_params.ego, ctrl, env_params.dt)
         s = bin_values(spec.steer_bins)[d.steer]
+        if spec.controller != "paper":
+            ego, ego_params, dt = env_state.ego, env_params.ego, env_params.dt
+            t = limit_throttle(ego, t, ego_params, ctrl, dt)
+            s = bound_steer(ego, s, ego_params, ctrl, dt)
         return jnp.stack([t, s]).astype(jnp.float32)
 
     def output_waypoint(self, d: Decision):

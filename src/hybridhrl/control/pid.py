@@ -34,6 +34,11 @@ class ControllerParams(eqx.Module):
     # Cap on the commanded acceleration [m/s^2]; at or above the ego's max_accel (3.0) it is
     # inert (the throttle saturates there anyway). The look-ahead planner drives with 2.0.
     accel_limit: float = 10.0
+    # Bounds on the steering command from the ego's last steering angle (inert at inf, as
+    # the paper's controllers have it): the yaw acceleration it causes [rad/s^2] and the
+    # lateral acceleration of the curve it drives [m/s^2] (`bound_steer`).
+    yaw_accel_limit: float = float("inf")
+    lat_accel_limit: float = float("inf")
     # FOLLOW / LANE_CHANGE stop this far behind their leader [m]: room to pull out past a
     # stopped car (5 m left a car held behind a blocker unable to steer out).
     follow_min_gap: float = 8.0
@@ -47,6 +52,10 @@ class ControllerParams(eqx.Module):
         check_range("ControllerParams", "speed_gain", self.speed_gain, 0.0, low_open=True)
         check_range("ControllerParams", "jerk_limit", self.jerk_limit, 0.0, low_open=True)
         check_range("ControllerParams", "accel_limit", self.accel_limit, 0.0, low_open=True)
+        check_range("ControllerParams", "yaw_accel_limit", self.yaw_accel_limit, 0.0,
+                    low_open=True)
+        check_range("ControllerParams", "lat_accel_limit", self.lat_accel_limit, 0.0,
+                    low_open=True)
         check_range("ControllerParams", "follow_min_gap", self.follow_min_gap, 0.0)
         check_range("ControllerParams", "merge_lookahead_min", self.merge_lookahead_min, 0.0)
 
@@ -92,6 +101,23 @@ def limit_throttle(ego: EgoState, throttle, ego_params: EgoParams, ctrl: Control
     return accel_to_throttle(bound_accel(acc, ego, ctrl, dt), ego_params)
 
 
+def bound_steer(ego: EgoState, steering, ego_params: EgoParams, ctrl: ControllerParams, dt):
+    """A steering input in [-1, 1] bounded so that the yaw acceleration it causes stays
+    under `yaw_accel_limit` and the lateral acceleration of its curve under
+    `lat_accel_limit` (kinematic bicycle, slip neglected: yaw rate = v tan(delta) / L, so
+    tan(delta) moves at most yaw_accel_limit L dt / v per step and stays under
+    lat_accel_limit L / v^2; v at least 1 m/s). Unchanged, bit for bit, where no bound
+    binds."""
+    wheelbase, v = ego_params.wheelbase, jnp.maximum(ego.speed, 1.0)
+    wanted = jnp.tan(jnp.clip(steering, -1.0, 1.0) * ego_params.max_steer)
+    step = ctrl.yaw_accel_limit * wheelbase * dt / v
+    prev = jnp.tan(ego.steer)
+    curve = ctrl.lat_accel_limit * wheelbase / v**2
+    bounded = jnp.clip(jnp.clip(wanted, prev - step, prev + step), -curve, curve)
+    return jnp.where(bounded == wanted, steering,
+                     jnp.arctan(bounded) / ego_params.max_steer)
+
+
 def speed_control(ego: EgoState, target_speed, ego_params: EgoParams, ctrl: ControllerParams,
                   dt):
     """Throttle/brake input in [-1, 1] driving the speed towards `target_speed` [m/s]."""
@@ -109,7 +135,8 @@ def track_waypoint(ego: EgoState, waypoint, ego_params: EgoParams, ctrl: Control
     """Action (2,) = (throttle/brake, steering) towards waypoint (3,) = (x [m], y [m], v [m/s])."""
     waypoint = jnp.asarray(waypoint, jnp.float32)
     throttle = speed_control(ego, waypoint[2], ego_params, ctrl, dt)
-    steer = steer_to_point(ego, waypoint[0], waypoint[1], ego_params, ctrl)
+    steer = bound_steer(ego, steer_to_point(ego, waypoint[0], waypoint[1], ego_params, ctrl),
+                        ego_params, ctrl, dt)
     return jnp.stack([throttle, steer]).astype(jnp.float32)
 
 
@@ -117,8 +144,11 @@ def track_waypoint(ego: EgoState, waypoint, ego_params: EgoParams, ctrl: Control
 V1_CONTROLLER = ControllerParams(follow_min_gap=5.0, merge_lookahead_min=9.0)
 
 # The named controller settings an agent drives with (`TrainConfig.controller`): the paper's
-# (every option's own controller as DESIGN.md §3 has it) and `comfort`, whose commanded
-# acceleration stays inside nuPlan's comfort bounds (at most 2.0 m/s^2, changing at most
-# 3 m/s^3; the look-ahead planner's; docs/experiments.md, Look-ahead planner).
+# (every option's own controller as DESIGN.md §3 has it) and `comfort`, whose commands stay
+# inside nuPlan's comfort bounds with a margin: acceleration at most 2.0 m/s^2 changing at
+# most 3 m/s^3 (the look-ahead planner's speed loop; docs/experiments.md, Look-ahead
+# planner), yaw acceleration at most 1.5 rad/s^2 and lateral acceleration at most 4.0 m/s^2
+# (nuPlan: 2.40, 4.13, 1.93, 4.89).
 CONTROLLERS = {"paper": ControllerParams(),
-               "comfort": ControllerParams(accel_limit=2.0, jerk_limit=3.0)}
+               "comfort": ControllerParams(accel_limit=2.0, jerk_limit=3.0,
+                                           yaw_accel_limit=1.5, lat_accel_limit=4.0)}
