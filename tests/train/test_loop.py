@@ -307,8 +307,9 @@ def test_abort_blame_counts_steps_since_the_proactive_option_and_leaves_the_rest
     """`since_proactive` is 1 after a proactive step and grows under the conservative option
     (NEVER in an episode without one); with abort_blame_steps = 0 (the default) the run is the
     one without the counter's use, and with it only the behavior rewards may change."""
-    from hybridhrl.train.loop import NEVER
     from tests.train.conftest import tiny_config
+
+    from hybridhrl.train.loop import NEVER
 
     base = make_train(tiny_config(num_seeds=1))
     blamed = make_train(tiny_config(num_seeds=1, abort_blame_steps=10))
