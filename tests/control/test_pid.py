@@ -125,14 +125,3 @@ def test_bound_steer_limits_yaw_and_lateral_acceleration_and_is_exact_when_inert
         u = jnp.float32(u)
         assert float(bound_steer(turning, u, p, CONTROLLERS["paper"], dt)) == float(u)
 
-
-def test_a_stop_fades_out_under_the_comfort_controller_only():
-    from hybridhrl.control.pid import bound_accel
-
-    comfort, paper = CONTROLLERS["comfort"], CONTROLLERS["paper"]
-    for v in (0.0, 0.5, 2.0):
-        ego = with_fields(make_ego(0.0, 0.0, 0.0, v), accel=jnp.float32(-6.0))
-        want = -min(6.0, np.sqrt(2 * 3.0 * v)) if v else 0.0  # sqrt(2 J v), J = 3 m/s^3
-        got = float(bound_accel(jnp.float32(-7.0), ego, comfort, 0.1))
-        assert got == pytest.approx(max(want, -6.3), abs=1e-5)
-        assert float(bound_accel(jnp.float32(-7.0), ego, paper, 0.1)) == -7.0  # inert

@@ -112,18 +112,3 @@ def test_default_reward_matches_its_terms():
     assert float(default_reward(info(success=True), w)) == pytest.approx(100 - 0.2, abs=1e-5)
     assert float(default_reward(info(timeout=True), w)) == pytest.approx(-20 - 0.2, abs=1e-5)
 
-
-@pytest.mark.parametrize("flags,option,recent,expected", [
-    ({"collision": True}, CONSERVATIVE, True, -50.0),  # aborted, then hit: the decision's
-    ({"forced_brake": True}, CONSERVATIVE, True, -4.0),
-    ({"collision": True, "forced_brake": True}, CONSERVATIVE, True, -54.0),
-    ({"collision": True}, CONSERVATIVE, False, 0.0),  # long after any proactive step
-    ({"collision": True}, PROACTIVE, True, 0.0),  # the table already charges the behavior
-    ({"timeout": True, "off_road": True}, CONSERVATIVE, True, 0.0),  # only these two events
-])
-def test_abort_penalty_charges_a_failure_soon_after_an_abort_to_the_behavior_layer(
-        flags, option, recent, expected):
-    from hybridhrl.env.rewards import abort_penalty
-
-    got = abort_penalty(info(**flags), jnp.int32(option), jnp.asarray(recent), W)
-    assert float(got) == pytest.approx(expected)

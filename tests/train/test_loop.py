@@ -302,22 +302,3 @@ def test_a_kill_before_or_after_any_file_write_resumes_to_the_same_result(tmp_pa
             assert got[1:] == reference[1:], (kill_at, after, writes[kill_at])
             assert got[0] == reference[0], (kill_at, after, writes[kill_at])
 
-
-def test_abort_blame_counts_steps_since_the_proactive_option_and_leaves_the_rest():
-    """`since_proactive` is 1 after a proactive step and grows under the conservative option
-    (NEVER in an episode without one); with abort_blame_steps = 0 (the default) the run is the
-    one without the counter's use, and with it only the behavior rewards may change."""
-    from tests.train.conftest import tiny_config
-
-    from hybridhrl.train.loop import NEVER
-
-    base = make_train(tiny_config(num_seeds=1))
-    blamed = make_train(tiny_config(num_seeds=1, abort_blame_steps=10))
-    s0, m0 = base.chunk(base.init(seed_keys(7, 1)))
-    s1, m1 = blamed.chunk(blamed.init(seed_keys(7, 1)))
-    held = np.asarray(s0.slots.held)[0]
-    since = np.asarray(s0.slots.since_proactive)[0]
-    assert np.all((held == 1) <= (since == 1))  # a proactive last step: 1 step ago
-    assert np.all((since >= 1) & (since <= NEVER))
-    for k in ("r_throttle", "r_steering", "episodes", "success"):  # the blame moves nothing else
-        np.testing.assert_array_equal(np.asarray(m0[k]), np.asarray(m1[k]))

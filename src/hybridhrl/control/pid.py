@@ -39,9 +39,6 @@ class ControllerParams(eqx.Module):
     # lateral acceleration of the curve it drives [m/s^2] (`bound_steer`).
     yaw_accel_limit: float = float("inf")
     lat_accel_limit: float = float("inf")
-    # A stop that ends without a jerk [m/s^3]: braking at most sqrt(2 J v) at speed v, so
-    # that the deceleration has faded when the car comes to rest (inert at inf).
-    stop_jerk_limit: float = float("inf")
     # FOLLOW / LANE_CHANGE stop this far behind their leader [m]: room to pull out past a
     # stopped car (5 m left a car held behind a blocker unable to steer out).
     follow_min_gap: float = 8.0
@@ -58,8 +55,6 @@ class ControllerParams(eqx.Module):
         check_range("ControllerParams", "yaw_accel_limit", self.yaw_accel_limit, 0.0,
                     low_open=True)
         check_range("ControllerParams", "lat_accel_limit", self.lat_accel_limit, 0.0,
-                    low_open=True)
-        check_range("ControllerParams", "stop_jerk_limit", self.stop_jerk_limit, 0.0,
                     low_open=True)
         check_range("ControllerParams", "follow_min_gap", self.follow_min_gap, 0.0)
         check_range("ControllerParams", "merge_lookahead_min", self.merge_lookahead_min, 0.0)
@@ -93,15 +88,9 @@ def accel_to_throttle(accel, ego_params: EgoParams):
 
 def bound_accel(acc, ego: EgoState, ctrl: ControllerParams, dt):
     """Commanded acceleration `acc` [m/s^2] within the controller's bounds: at most
-    `jerk_limit * dt` from the ego's last acceleration, at most `accel_limit`, and braking at
-    most sqrt(2 stop_jerk_limit v), so that a stop fades out (the car at rest brakes no more
-    and the stop itself is no jerk)."""
+    `jerk_limit * dt` from the ego's last acceleration, and at most `accel_limit`."""
     step = ctrl.jerk_limit * dt
-    acc = jnp.clip(acc, ego.accel - step, jnp.minimum(ego.accel + step, ctrl.accel_limit))
-    j = jnp.asarray(ctrl.stop_jerk_limit, jnp.float32)
-    finite = jnp.isfinite(j)
-    soft = jnp.where(finite, -jnp.sqrt(2.0 * jnp.where(finite, j, 0.0) * ego.speed), -jnp.inf)
-    return jnp.maximum(acc, soft)
+    return jnp.clip(acc, ego.accel - step, jnp.minimum(ego.accel + step, ctrl.accel_limit))
 
 
 def limit_throttle(ego: EgoState, throttle, ego_params: EgoParams, ctrl: ControllerParams, dt):
@@ -159,8 +148,7 @@ V1_CONTROLLER = ControllerParams(follow_min_gap=5.0, merge_lookahead_min=9.0)
 # inside nuPlan's comfort bounds with a margin: acceleration at most 2.0 m/s^2 changing at
 # most 3 m/s^3 (the look-ahead planner's speed loop; docs/experiments.md, Look-ahead
 # planner), yaw acceleration at most 1.5 rad/s^2, lateral acceleration at most 4.0 m/s^2
-# (nuPlan: 2.40, 4.13, 1.93, 4.89), and stops that fade out (braking <= sqrt(2 x 3 v)).
+# (nuPlan: 2.40, 4.13, 1.93, 4.89).
 CONTROLLERS = {"paper": ControllerParams(),
                "comfort": ControllerParams(accel_limit=2.0, jerk_limit=3.0,
-                                           yaw_accel_limit=1.5, lat_accel_limit=4.0,
-                                           stop_jerk_limit=3.0)}
+                                           yaw_accel_limit=1.5, lat_accel_limit=4.0)}

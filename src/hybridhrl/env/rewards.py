@@ -109,20 +109,6 @@ def reward_terms(info, option, w):
     }
 
 
-def abort_penalty(info, option, recently_proactive, w):
-    """Behavior-layer penalty of a failure shortly after an abort (shape (...), <= 0): the
-    collision and forced-brake penalties that the table charges to the throttle layer under
-    the conservative option, charged to the behavior layer as well where the proactive
-    option was active within the last few steps (`recently_proactive`, bool (...)): a
-    failure that follows GO -> WAIT or LANE_CHANGE -> FOLLOW is then also the decision's
-    (a reading of the paper's "the sub-goal that fails"; the training's `abort_blame_steps`)."""
-    f = lambda flag: jnp.asarray(flag, jnp.float32)  # noqa: E731
-    failure = w.collision_penalty * f(info.collision) + w.forced_brake_penalty * f(
-        info.forced_brake)
-    charged = (jnp.asarray(option) != PROACTIVE) & recently_proactive
-    return jnp.where(charged, -failure, 0.0)
-
-
 def hybrid_reward(info, option, w):
     """Per-layer rewards: dict with 'behavior', 'throttle', 'steering', each shape (...)."""
     terms = reward_terms(info, option, w)

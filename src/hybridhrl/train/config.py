@@ -204,10 +204,6 @@ class TrainConfig:
         acceleration at most 2.0 m/s^2 and changing at most 3 m/s^3, nuPlan's comfort; the
         two-layer throttle bin read as the acceleration it commands and bounded the same way).
         The rule that the heuristic exploration follows drives with it too.
-      abort_blame_steps: K > 0: a collision or forced brake under the conservative option
-        within K steps of the proactive option's last step (an aborted GO or LANE_CHANGE) is
-        charged to the behavior layer as well as to the throttle layer
-        (`env.rewards.abort_penalty`); 0: the hybrid reward's table alone (the paper's).
       network: `NetworkConfig`.
       exploration: `ExplorationConfig`.
     """
@@ -239,7 +235,6 @@ class TrainConfig:
     observation: str = "paper"
     reward_scale: float = 0.1
     controller: str = "paper"
-    abort_blame_steps: int = 0
     network: NetworkConfig = NetworkConfig()
     exploration: ExplorationConfig = ExplorationConfig()
 
@@ -254,8 +249,7 @@ class TrainConfig:
                 "updates_per_step": (0, 1000), "target_period": (1, 10**9),
                 "option_hold": (1, 1000), "eval_every": (0, 10**6), "eval_cases": (1, 10**6),
                 "checkpoint_every": (0, 10**6), "ensemble_size": (1, 1024),
-                "snapshot_ensemble": (1, 64), "eval_seed": (0, SEED_MAX),
-                "abort_blame_steps": (0, 10**6)}
+                "snapshot_ensemble": (1, 64), "eval_seed": (0, SEED_MAX)}
         for name, (lo, hi) in ints.items():
             check_int(o, name, getattr(self, name), lo, hi)
         if self.num_seeds % self.ensemble_size:

@@ -43,11 +43,10 @@ import optax
 from hybridhrl.agents.learned import LearnedPolicy, architecture, init_networks, spec_from_config
 from hybridhrl.agents.rule import RulePolicy, RuleThresholds, tuned_thresholds
 from hybridhrl.agents.spec import AgentSpec, ExplorationNoise, greedy_option, hold_option
-from hybridhrl.control.options import PROACTIVE
 from hybridhrl.control.pid import ControllerParams
 from hybridhrl.env import AutoReset, IntersectionEnv, default_params
 from hybridhrl.env.params import EnvParams
-from hybridhrl.env.rewards import OUTCOMES, abort_penalty, hybrid_reward, trajectory_reward
+from hybridhrl.env.rewards import OUTCOMES, hybrid_reward, trajectory_reward
 from hybridhrl.evaluate.rollout import EpisodeRecord, case_keys, episode_batch
 from hybridhrl.train import exploration as ex
 from hybridhrl.train.config import TrainConfig
@@ -58,7 +57,6 @@ LAYER_KEYS = ("r_behavior", "r_throttle", "r_steering", "r_trajectory")
 # Per-layer learning statistics of the chunk metrics (`layer_stats`, `reduce_chunk`): the
 # Huber loss, mean and largest |Q|, mean |TD error|; suffixed with the layer (`loss_b`, ...).
 LEARNING_STATS = ("loss", "qabs_", "qmax_", "td_")
-NEVER = 1 << 20  # `Slots.since_proactive` of an episode whose proactive option never acted
 
 
 class Transition(eqx.Module):
@@ -104,7 +102,6 @@ class Slots(eqx.Module):
     b_obs: jnp.ndarray  # (B, D) state where the held option started
     b_acc: jnp.ndarray  # (B,) behavior reward summed since then (eq. 4)
     b_disc: jnp.ndarray  # (B,) bootstrap discount of the option's target (gamma)
-    since_proactive: jnp.ndarray  # (B,) int32 steps since the proactive option last acted
 
 
 class TrainState(eqx.Module):
@@ -213,8 +210,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
             left=jnp.zeros((b,), jnp.int32), rule_state=rule_state,
             explore=jnp.ones((b,), bool), ep_return=jnp.zeros((b,), jnp.float32),
             ep_layers=jnp.zeros((b, 4), jnp.float32), ep_len=jnp.zeros((b,), jnp.int32),
-            b_obs=obs, b_acc=jnp.zeros((b,), jnp.float32), b_disc=jnp.ones((b,), jnp.float32),
-            since_proactive=jnp.full((b,), NEVER, jnp.int32))
+            b_obs=obs, b_acc=jnp.zeros((b,), jnp.float32), b_disc=jnp.ones((b,), jnp.float32))
         return TrainState(
             nets=nets, target=nets,
             opt_state=optimizer.init(eqx.filter(nets, eqx.is_array)),
@@ -259,10 +255,6 @@ def make_train(config: TrainConfig) -> TrainProgram:
             env_keys, slots.env_state, action, params)
         w = params.reward
         hr = hybrid_reward(info, d.option, w)
-        if c.abort_blame_steps:  # a failure soon after an abort is the decision's too
-            recent = slots.since_proactive <= c.abort_blame_steps
-            hr = {**hr, "behavior": hr["behavior"] + abort_penalty(info, d.option, recent, w)}
-        since = jnp.where(d.option == PROACTIVE, 1, jnp.minimum(slots.since_proactive + 1, NEVER))
         r_p = trajectory_reward(info, d.option, w)
         layers = jnp.stack([hr["behavior"], hr["throttle"], hr["steering"], r_p], axis=-1)
         done = term | trunc
@@ -303,8 +295,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
             ep_return=jnp.where(done, 0.0, ep_return),
             ep_layers=jnp.where(done[:, None], 0.0, ep_layers),
             ep_len=jnp.where(done, 0, ep_len),
-            b_obs=b_obs, b_acc=b_acc, b_disc=b_disc,
-            since_proactive=jnp.where(done, NEVER, since))
+            b_obs=b_obs, b_acc=b_acc, b_disc=b_disc)
         return slots, explore_state, (transition, option_transition, option_ends), finished
 
     # ------------------------------------------------------------------ learning
