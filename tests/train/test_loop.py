@@ -72,21 +72,6 @@ def test_option_replay_holds_one_entry_per_finished_option():
     np.testing.assert_allclose(np.asarray(s.option_replay.data.discount)[0, :4], gamma)
 
 
-def test_the_step_replay_knows_where_the_held_option_continues():
-    """option_continues is 1 exactly on the steps after which the hold keeps the option (the
-    lower layers then bootstrap under it): with a hold of 2, the first step of each option."""
-    from tests.train.conftest import tiny_config
-
-    program = make_train(tiny_config(option_hold=2, num_seeds=1))
-    s, _ = program.chunk(program.init(seed_keys(2, 1)))
-    cont = np.asarray(s.replay.data.option_continues)[0, :8].reshape(4, 2)  # (iteration, env)
-    term = np.asarray(s.replay.data.terminated)[0, :8].reshape(4, 2)
-    assert not term.any()  # no episode ends in these 4 steps: the hold alone decides
-    np.testing.assert_array_equal(cont, [[1, 1], [0, 0], [1, 1], [0, 0]])
-    option = np.asarray(s.replay.data.option)[0, :8].reshape(4, 2)
-    np.testing.assert_array_equal(option[[0, 2]], option[[1, 3]])  # held through its 2 steps
-
-
 def test_chunk_metrics_carry_each_layers_q_statistics(program):
     _, m = program.chunk(program.init(seed_keys(6, 2)))
     for layer in ("b", "t", "s"):

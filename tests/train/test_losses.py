@@ -6,7 +6,6 @@ import jax.numpy as jnp
 import pytest
 
 from hybridhrl.train.losses import (
-    bootstrap_option,
     double_q_learning,
     double_q_target,
     huber_loss,
@@ -65,14 +64,6 @@ def test_large_margin_loss_against_hand_computed_values():
     # Row 0: max(1, 2 + .8, .5 + .8) - 1 = 1.8. Row 1: the demo leads by > margin -> 0.
     # Row 2: max(1 + .8, 1.5, .8) - 1.5 = 0.3 (leads, but by less than the margin).
     np.testing.assert_allclose(large_margin_loss(q, a, 0.8), [1.8, 0.0, 0.3], atol=1e-6)
-
-
-def test_bootstrap_option_keeps_the_held_option_and_picks_greedily_at_its_end():
-    option = jnp.array([0, 1, 0, 1])
-    continues = jnp.array([1.0, 1.0, 0.0, 0.0])
-    q_next = jnp.array([[5.0, 1.0], [5.0, 1.0], [1.0, 5.0], [5.0, 1.0]])  # greedy: 0, 0, 1, 0
-    # Held (rows 0-1): the option in force, whatever Q^b says; ended (rows 2-3): Q^b's argmax.
-    assert bootstrap_option(option, continues, q_next).tolist() == [0, 1, 1, 0]
 
 
 def test_loss_layer_statistics_and_chunk_reduction():

@@ -1,8 +1,8 @@
 """Speed work changes no result: a fixed-seed `smoke` training (2-layer left turn, one seed, two
-chunks, options held for 3 steps as the other presets hold them for 5) gives, bit for bit, the chunk metrics and the network bytes pinned in
-tests/train/data/smoke_training.json (the training guard of issue 17, beside the rule's
-500-case pin). A change to the world, the agents or the loop's results regenerates the file
-on purpose, with the reason in its commit:
+chunks, options held for 3 steps as the other presets hold them for 5) gives, bit for bit,
+the chunk metrics and the network bytes pinned in tests/train/data/smoke_training.json (the
+training guard of issue 17, beside the rule's 500-case pin). A change to the world, the
+agents or the loop's results regenerates the file on purpose, with the reason in its commit:
 
     python tests/train/test_training_pin.py      # rewrites the pinned file
 """
@@ -26,7 +26,7 @@ CHUNKS = 2
 
 def fingerprint() -> dict:
     # A hold > 1, so that the held-option path of the targets is pinned too (with smoke's
-    # hold of 1 the fix of d6cce28 changed nothing here).
+    # hold of 1, the held-option bootstrap tried in d6cce28 changed nothing here).
     config = load_preset("smoke", "left_turn", "hybrid2", num_seeds=1, option_hold=3)
     program = make_train(config)
     state = program.init(seed_keys(0, 1))

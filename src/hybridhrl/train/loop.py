@@ -19,8 +19,8 @@ Targets (per network, each with its own reward, paper eq. 3-4):
                     Q^b'(s', argmax Q^b(s'))   (eq. 4: undiscounted inside the option, one
                     gamma per behavior decision; s' is the state where the option ended)
   throttle    Y^t = r^t + gamma (1 - term) Q^t'(s', b', argmax Q^t(s', b')), with b' the
-                    option in force at s': the held option while it is held, else the online
-                    greedy option at s' (likewise steering; three-layer trajectory with r^p)
+                    online greedy option at s', also while an option is held (likewise
+                    steering; three-layer trajectory with r^p)
   flat DDQN   Y   = r + gamma (1 - term) Q'(s', argmax Q(s'))
 Truncation (reaching max_steps) is not termination: its target bootstraps.
 
@@ -50,7 +50,7 @@ from hybridhrl.env.rewards import OUTCOMES, hybrid_reward, trajectory_reward
 from hybridhrl.evaluate.rollout import EpisodeRecord, case_keys, episode_batch
 from hybridhrl.train import exploration as ex
 from hybridhrl.train.config import TrainConfig
-from hybridhrl.train.losses import bootstrap_option, double_q_learning, huber_loss
+from hybridhrl.train.losses import double_q_learning, huber_loss
 from hybridhrl.train.replay import Replay, add_batch, add_where, init_replay, sample
 
 LAYER_KEYS = ("r_behavior", "r_throttle", "r_steering", "r_trajectory")
@@ -74,7 +74,6 @@ class Transition(eqx.Module):
     r: jnp.ndarray  # scaled scalar env reward (flat DDQN)
     next_obs: jnp.ndarray  # (..., D) observation after the step (the episode's last if it ended)
     terminated: jnp.ndarray  # float32 1 on a true termination (not on truncation)
-    option_continues: jnp.ndarray  # float32 1 when the option is still held at next_obs
 
 
 class OptionTransition(eqx.Module):
@@ -190,7 +189,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
         obs = jnp.zeros((spec.obs_size,), jnp.float32)
         f, i = jnp.float32(0), jnp.int32(0)
         return Transition(obs=obs, option=i, throttle=i, steer=i, waypoint=i, r_b=f, r_t=f,
-                          r_s=f, r_p=f, r=f, next_obs=obs, terminated=f, option_continues=f)
+                          r_s=f, r_p=f, r=f, next_obs=obs, terminated=f)
 
     def example_option_transition() -> OptionTransition:
         obs = jnp.zeros((spec.obs_size,), jnp.float32)
@@ -271,7 +270,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
             obs=slots.obs, option=option, throttle=d.throttle, steer=d.steer,
             waypoint=d.waypoint, r_b=k * hr["behavior"], r_t=k * hr["throttle"],
             r_s=k * hr["steering"], r_p=k * r_p, r=k * r, next_obs=info.final_obs,
-            terminated=termf, option_continues=(~option_ends).astype(jnp.float32))
+            terminated=termf)
         option_transition = OptionTransition(obs=b_obs, option=option, reward=k * b_acc,
                                              discount=b_disc * (1.0 - termf),
                                              next_obs=info.final_obs)
@@ -313,10 +312,10 @@ def make_train(config: TrainConfig) -> TrainProgram:
                                      jax.vmap(nets.behavior)(ob.next_obs))
             losses["loss_b"] = hub(td_b).mean()
             stats.update(layer_stats("loss_b", q_b, td_b))
-            # The lower layers bootstrap under the option in force at s': the held one while
-            # it is held, else the one the behavior layer would pick there.
-            b_next = bootstrap_option(batch.option, batch.option_continues,
-                                      jax.vmap(nets.behavior)(s2))
+            # The lower layers bootstrap under the option the behavior layer would pick at s'
+            # (the held option instead measured worse: docs/experiments.md, The learner's
+            # hypotheses, measured).
+            b_next = jax.lax.stop_gradient(jnp.argmax(jax.vmap(nets.behavior)(s2), axis=-1))
             b = batch.option
         for layer in arch.layers:
             net, tgt = getattr(nets, layer.net), getattr(target, layer.net)

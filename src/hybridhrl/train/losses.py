@@ -27,15 +27,6 @@ def double_q_learning(q_tm1, a_tm1, r_t, discount_t, q_t_value, q_t_selector):
     return target - q_a
 
 
-def bootstrap_option(option, continues, q_behavior_next):
-    """The option under which a lower layer's target is evaluated at s' (one transition or a
-    batch): the option `option` in force while it `continues` (the hold keeps it at s'), else
-    the greedy choice of the behavior Q-values `q_behavior_next` (..., options) there. No
-    gradient flows through it."""
-    fresh = jnp.argmax(q_behavior_next, axis=-1)
-    return jax.lax.stop_gradient(jnp.where(continues > 0, option, fresh))
-
-
 def huber_loss(x, delta: float = 1.0):
     """0.5 x^2 for |x| <= delta, else delta (|x| - 0.5 delta)."""
     ax = jnp.abs(x)
