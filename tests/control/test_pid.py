@@ -87,7 +87,7 @@ def test_limit_throttle_bounds_the_commanded_acceleration_and_its_change():
     assert float(limit_throttle(fast, jnp.float32(1.0), p, c, dt)) == pytest.approx(2.0 / 3)
 
 
-def test_the_paper_controller_is_the_default_and_comfort_only_tightens_the_speed_loop():
+def test_the_paper_controller_is_the_default_and_comfort_tightens_the_speed_loop():
     assert CONTROLLERS["paper"] == ControllerParams()
     p, dt = EgoParams(), 0.1
     ego = make_ego(0.0, 0.0, 0.0, 0.0)
@@ -124,4 +124,3 @@ def test_bound_steer_limits_yaw_and_lateral_acceleration_and_is_exact_when_inert
     for u in (-1.0, -0.37, 0.0, 0.61, 1.0):
         u = jnp.float32(u)
         assert float(bound_steer(turning, u, p, CONTROLLERS["paper"], dt)) == float(u)
-

@@ -111,4 +111,3 @@ def test_default_reward_matches_its_terms():
                                                         abs=1e-5)
     assert float(default_reward(info(success=True), w)) == pytest.approx(100 - 0.2, abs=1e-5)
     assert float(default_reward(info(timeout=True), w)) == pytest.approx(-20 - 0.2, abs=1e-5)
-

@@ -287,3 +287,16 @@ def test_a_kill_before_or_after_any_file_write_resumes_to_the_same_result(tmp_pa
             assert got[1:] == reference[1:], (kill_at, after, writes[kill_at])
             assert got[0] == reference[0], (kill_at, after, writes[kill_at])
 
+
+def test_loss_layer_statistics_and_chunk_reduction():
+    from hybridhrl.train.loop import layer_stats, reduce_chunk
+
+    q = jax.numpy.array([[1.0, -3.0], [0.5, 2.0]])
+    st = layer_stats("loss_t", q, jax.numpy.array([-1.0, 0.5]))
+    assert set(st) == {"qabs_t", "qmax_t", "td_t"}
+    np.testing.assert_allclose([st["qabs_t"], st["qmax_t"], st["td_t"]], [1.625, 3.0, 0.75])
+    v = jax.numpy.array([1.0, 4.0, 1.0])
+    assert float(reduce_chunk("qmax_t", v)) == 4.0  # the chunk's largest |Q|
+    assert float(reduce_chunk("qabs_t", v)) == 2.0 and float(reduce_chunk("loss_t", v)) == 2.0
+    assert float(reduce_chunk("td_t", v)) == 2.0
+    assert float(reduce_chunk("episodes", v)) == 6.0  # counts are summed

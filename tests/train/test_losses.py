@@ -5,12 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import pytest
 
-from hybridhrl.train.losses import (
-    double_q_learning,
-    double_q_target,
-    huber_loss,
-    n_step_return,
-)
+from hybridhrl.train.losses import double_q_learning, double_q_target, huber_loss, n_step_return
 
 
 def test_double_q_target_selects_online_evaluates_target():
@@ -65,18 +60,3 @@ def test_large_margin_loss_against_hand_computed_values():
     # Row 2: max(1 + .8, 1.5, .8) - 1.5 = 0.3 (leads, but by less than the margin).
     np.testing.assert_allclose(large_margin_loss(q, a, 0.8), [1.8, 0.0, 0.3], atol=1e-6)
 
-
-def test_loss_layer_statistics_and_chunk_reduction():
-    import numpy as np
-
-    from hybridhrl.train.loop import layer_stats, reduce_chunk
-
-    q = jnp.array([[1.0, -3.0], [0.5, 2.0]])
-    st = layer_stats("loss_t", q, jnp.array([-1.0, 0.5]))
-    assert set(st) == {"qabs_t", "qmax_t", "td_t"}
-    np.testing.assert_allclose([st["qabs_t"], st["qmax_t"], st["td_t"]], [1.625, 3.0, 0.75])
-    v = jnp.array([1.0, 4.0, 1.0])
-    assert float(reduce_chunk("qmax_t", v)) == 4.0  # the chunk's largest |Q|
-    assert float(reduce_chunk("qabs_t", v)) == 2.0 and float(reduce_chunk("loss_t", v)) == 2.0
-    assert float(reduce_chunk("td_t", v)) == 2.0
-    assert float(reduce_chunk("episodes", v)) == 6.0  # counts are summed

@@ -41,16 +41,17 @@ from hybridhrl._checks import check_range
 from hybridhrl.agents.base import make_output
 from hybridhrl.agents.rule import RuleThresholds, lane_blocked, lane_change_done
 from hybridhrl.control.options import CONSERVATIVE, PROACTIVE, check_scenario, option_action
-from hybridhrl.control.pid import ControllerParams
+from hybridhrl.control.pid import CONTROLLERS, ControllerParams
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.sim.traffic import redraw_hidden
 
 # The options' controllers, held inside nuPlan's comfort bounds (evaluate.comfort): the
 # commanded acceleration capped at 2.0 m/s^2 (bound 2.40) and changed by at most 3 m/s^3
 # (bound 4.13). The defaults (no cap, 20 m/s^3) leave no left turn comfortable.
-# The speed loop of `control.pid.CONTROLLERS["comfort"]` without its steering bounds: the
-# setting the planner's committed figures were measured with.
-COMFORT_CONTROLLER = ControllerParams(accel_limit=2.0, jerk_limit=3.0)
+# It is the speed loop of `control.pid.CONTROLLERS["comfort"]` without its steering bounds:
+# the setting the planner's committed figures were measured with.
+COMFORT_CONTROLLER = ControllerParams(accel_limit=CONTROLLERS["comfort"].accel_limit,
+                                      jerk_limit=CONTROLLERS["comfort"].jerk_limit)
 
 
 class LookaheadParams(eqx.Module):

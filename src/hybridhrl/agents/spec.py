@@ -34,9 +34,10 @@ class AgentSpec:
       stopping_rule: two-layer only: under the conservative option the learned throttle is
         capped by that option's controller, so WAIT holds at its stopping point.
       controller: the controller setting the agent drives with (`control.pid.CONTROLLERS`):
-        'paper', or 'comfort', under which the options' and the waypoint layer's speed loops
-        are bounded to nuPlan's comfort and the two-layer throttle bin is read as the
-        acceleration it commands and bounded the same way (`control.pid.limit_throttle`).
+        'paper', or 'comfort', under which the options' and the waypoint layer's commands are
+        bounded to nuPlan's comfort (acceleration, jerk, yaw and lateral acceleration) and the
+        two-layer bins are read as the acceleration and angle they command and bounded the
+        same way (`control.pid.limit_throttle`, `control.pid.bound_steer`).
     """
 
     architecture: str

@@ -200,10 +200,11 @@ class TrainConfig:
       reward_scale: factor on every reward before learning (Q-values stay O(10)); the logged
         rewards are unscaled.
       controller: the controller setting the agent drives with (`control.pid.CONTROLLERS`):
-        'paper' (the options' controllers as the paper has them; the two-layer throttle
-        applied as chosen) or 'comfort' (the options' and the waypoint layer's commanded
-        acceleration at most 2.0 m/s^2 and changing at most 3 m/s^3, nuPlan's comfort; the
-        two-layer throttle bin read as the acceleration it commands and bounded the same way).
+        'paper' (the options' controllers as the paper has them; the two-layer bins applied
+        as chosen) or 'comfort' (the options' and the waypoint layer's commands inside
+        nuPlan's comfort: acceleration at most 2.0 m/s^2 changing at most 3 m/s^3, yaw
+        acceleration at most 1.5 rad/s^2, lateral acceleration at most 4.0 m/s^2; the
+        two-layer bins read as the acceleration and angle they command, bounded the same way).
         The rule that the heuristic exploration follows drives with it too.
       network: `NetworkConfig`.
       exploration: `ExplorationConfig`.

@@ -105,8 +105,10 @@ def diverging(rows: list[dict], new_rows: list[dict]) -> list[tuple[int, str, fl
         if len(earlier) < DIVERGENCE_HISTORY:
             continue
         for k, v in row.items():
+            if not k.startswith("loss"):
+                continue
             past = [r[k] for r in earlier if r.get(k) is not None and r[k] > 0]
-            if not k.startswith("loss") or len(past) < DIVERGENCE_HISTORY:
+            if len(past) < DIVERGENCE_HISTORY:
                 continue
             median = float(np.median(past))
             if v > DIVERGENCE_FACTOR * median:
