@@ -20,8 +20,8 @@ CONFIG = {"agent": "ppo", "scenario": "left_turn", "observation": "paper",
           "network": {"hidden": [5, 3], "activation": "tanh"}}
 
 
-def _actor(key, seeds=None):
-    like = ppo.actor_like(24, (5, 3), "tanh")
+def _actor(key, seeds=None, like=None):
+    like = ppo.actor_like(24, (5, 3), "tanh") if like is None else like
     leaves, tree = jax.tree_util.tree_flatten(like)
     keys = jax.random.split(key, len(leaves))
     shape = (lambda x: x.shape) if seeds is None else (lambda x: (seeds, *x.shape))
@@ -38,6 +38,29 @@ def test_the_actor_is_dense_layers_with_the_activation_between():
     assert [k.shape for k in actor.kernels] == [(24, 5), (5, 3), (3, 2)]
     with pytest.raises(ValueError, match="activation"):
         ppo.actor_like(24, (4,), "gelu")
+
+
+def test_a_layer_norm_actor_normalizes_each_hidden_layer_before_its_activation():
+    """PQN's network (train.pqn): Dense, LayerNorm (flax's: biased variance, eps 1e-6), ReLU."""
+    like = ppo.actor_like(24, (5, 3), "relu", layer_norm=True)
+    assert [(s.shape, b.shape) for s, b in like.norms] == [((5,), (5,)), ((3,), (3,))]
+    actor = _actor(jax.random.PRNGKey(4), like=like)
+    obs = np.random.default_rng(1).normal(size=24).astype(np.float32)
+    w, b = [np.asarray(x) for x in actor.kernels], [np.asarray(x) for x in actor.biases]
+    norms = [[np.asarray(x) for x in pair] for pair in actor.norms]
+
+    def norm(x, scale, bias):
+        return (x - x.mean()) / np.sqrt(x.var() + 1e-6) * scale + bias
+
+    h = obs
+    for i in range(2):
+        h = np.maximum(norm(h @ w[i] + b[i], *norms[i]), 0.0)
+    np.testing.assert_allclose(actor(jnp.asarray(obs)), h @ w[2] + b[2], rtol=1e-4, atol=1e-4)
+    config = {**CONFIG, "agent": "pqn",
+              "network": {"hidden": [5, 3], "activation": "relu", "layer_norm": True}}
+    assert jax.tree_util.tree_structure(ppo.policy_like(config)) == \
+        jax.tree_util.tree_structure(jax.tree_util.tree_map(lambda x: x[None], like))
+    assert ppo.policy_of(config, actor).name == "pqn"
 
 
 def test_the_policy_drives_the_most_likely_option_with_its_controller():

@@ -119,6 +119,10 @@ MISTAKES = [
     (P + ["--out", "o", "--set", "network.dropout=0.1"], "unknown field 'network.dropout'"),
     (P + ["--out", "o", "--set", "gama=0.9"], "unknown field 'gama'"),
     (P + ["--out", "{done_run}"], "already holds a training run (policy.ckpt)"),
+    (["--agent", "pqn", "--preset", "smoke"], "--agent pqn needs --out"),
+    (["--agent", "pqn", "--out", "o", "--set", "td_lambda=2"], "PQNConfig.td_lambda = 2"),
+    (["--agent", "pqn", "--out", "o", "--set", "network.activation=tanh"],
+     "network.activation must be 'relu'"),
 ]
 
 

@@ -22,10 +22,11 @@ TINY = {"seeds": 1, "episodes": 4, "scenarios": ("go_straight",),
 
 def test_plan_covers_every_method_on_both_scenarios_and_checks_its_inputs():
     plan = plan_mod.make_plan("paper")
-    assert len(plan) == 16 and {r.seeds for r in plan} == {10}
-    assert [r.method for r in plan[:8]] == list(plan_mod.METHODS)
-    lookahead, ppo = plan[6], plan[7]
+    assert len(plan) == 18 and {r.seeds for r in plan} == {10}
+    assert [r.method for r in plan[:9]] == list(plan_mod.METHODS)
+    lookahead, ppo, pqn = plan[6], plan[7], plan[8]
     assert not lookahead.trains and ppo.trains and not ppo.logs_curves and plan[1].logs_curves
+    assert pqn.trains and not pqn.logs_curves
     smoke = plan_mod.make_plan("smoke")  # the fast check leaves the references out
     assert [r.method for r in smoke[:6]] == list(plan_mod.PAPER_METHODS) and len(smoke) == 12
     text = plan[5]

@@ -1,6 +1,7 @@
-"""The PPO peer learner (`train.ppo`): its config refuses bad values by name and round-trips
-through a checkpoint header; a tiny run trains every seed through the gymnax adapter, ships
-each seed's actor as rejax computes it, and is evaluated and loaded like any run folder."""
+"""The PPO peer learner (`train.ppo`, run by `train.peer`): its config refuses bad values by
+name and round-trips through a checkpoint header; a tiny run trains every seed through the
+gymnax adapter, ships each seed's actor as rejax computes it, and is evaluated and loaded like
+any run folder."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from hybridhrl.agents.ppo import PPOPolicy
 
 pytest.importorskip("rejax")
 
-from hybridhrl.train import ppo  # noqa: E402
+from hybridhrl.train import peer, ppo  # noqa: E402
 
 
 @pytest.mark.parametrize(("field", "value", "words"), [
@@ -37,17 +38,20 @@ def test_a_bad_config_value_is_refused_by_name(field, value, words):
 
 
 def test_presets_budgets_and_the_header_round_trip():
-    paper = ppo.ppo_preset("paper", "go_straight", num_seeds=5)
+    paper = peer.preset_config("ppo", "paper", "go_straight", num_seeds=5)
+    assert isinstance(paper, ppo.PPOConfig)
     assert paper.total_steps == 20 * 2**20 and paper.num_seeds == 5
     assert paper.env_overrides == {"forced_brake_is_collision": True}  # the training world
-    assert paper.total_steps // paper.iteration_steps // paper.iterations_per_report == 20
+    assert paper.total_steps // paper.iteration_steps // peer.iterations_per_report(paper) == 20
     d = paper.to_dict()
     assert d["agent"] == "ppo" and d["max_grad_norm"] is None  # JSON has no infinity
-    assert ppo.from_dict(json.loads(json.dumps(d))) == paper
+    assert peer.config_from_dict(json.loads(json.dumps(d))) == paper
     with pytest.raises(ValueError, match="unknown field 'dropout'"):
         ppo.from_dict({**d, "dropout": 0.1})
     with pytest.raises(ValueError, match="preset"):
-        ppo.ppo_preset("huge", "left_turn")
+        peer.preset_config("ppo", "huge", "left_turn")
+    with pytest.raises(ValueError, match="not a peer learner"):
+        peer.preset_config("sac", "paper", "left_turn")
 
 
 def test_a_tiny_run_ships_what_rejax_trained_and_loads_as_a_policy(tmp_path):
@@ -55,9 +59,9 @@ def test_a_tiny_run_ships_what_rejax_trained_and_loads_as_a_policy(tmp_path):
     from hybridhrl.evaluate.policies import load_policy
     from hybridhrl.train.config import check_checkpoint_config
 
-    config = ppo.ppo_preset("smoke", "left_turn", num_seeds=2)
+    config = peer.preset_config("ppo", "smoke", "left_turn", num_seeds=2)
     lines = []
-    summary = ppo.run_ppo(config, tmp_path, seed=3, test_cases=4, log=lines.append)
+    summary = peer.run_peer(config, tmp_path, seed=3, test_cases=4, log=lines.append)
     assert len(lines) == 16 and "32,768 of 32,768" in lines[-1]  # once per point, not per seed
     doc = json.loads((tmp_path / "summary.json").read_text())
     assert doc["finished"] and doc["env_steps_per_seed"] == config.total_steps

@@ -11,9 +11,9 @@ Writes go to a temporary file in the same folder, are fsynced, then `os.replace`
 
 A policy checkpoint holds the shipped networks of every training seed, leaves (S, ...) or,
 with a snapshot ensemble of K checkpoints per seed, (S, K, ...); `load_policy_checkpoint`
-rebuilds their shapes from the header's config (`agents.learned.spec_from_config`). A PPO
-run's (config `agent` 'ppo', `hybridhrl.train.ppo`) holds every seed's actor
-(`agents.ppo.PPOActor`, leaves (S, ...)).
+rebuilds their shapes from the header's config (`agents.learned.spec_from_config`). A peer
+learner's run (config `agent` 'ppo' or 'pqn', `hybridhrl.train.peer`) holds every seed's
+network (`agents.ppo.PPOActor`, leaves (S, ...)).
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from hybridhrl.agents.learned import (
     init_networks,
     spec_from_config,
 )
+from hybridhrl.agents.names import PEER_AGENTS
 
 MAGIC = b"HYBRIDHRL-CKPT\x00\x01"
 FORMAT_VERSION = 1
@@ -164,9 +165,10 @@ def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
         raise CheckpointError(f"checkpoint {str(path)!r} is a training state (for `hybridhrl "
                               "train --resume`); evaluate the run's policy.ckpt or best.ckpt")
     config = header["config"]
-    is_ppo = config.get("agent") == ppo.AGENT  # a PPO run's actors (agents.ppo)
+    is_ppo = config.get("agent") in PEER_AGENTS  # a peer run's networks (agents.ppo)
     if is_ppo and ensemble:
-        raise ValueError(f"ensemble: checkpoint {str(path)!r} holds PPO actors; an ensemble "
+        raise ValueError(f"ensemble: checkpoint {str(path)!r} holds a peer learner's "
+                         f"({config['agent']}) networks; an ensemble "
                          "averages the Q-values of a HybridHRL or DDQN checkpoint's seeds")
     try:
         like = (ppo.policy_like if is_ppo else policy_like)(config)

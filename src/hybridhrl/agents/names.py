@@ -7,3 +7,5 @@ AGENT_ARCHITECTURE = {"hybrid2": "hybrid2", "hybrid3": "hybrid3", "ddqn": "ddqn"
                       "hybrid2-noheur": "hybrid2"}
 AGENTS = tuple(AGENT_ARCHITECTURE)
 HEURISTIC_AGENTS = ("hybrid2", "hybrid3")  # trained with the adjusted heuristic exploration
+# The peer learners (rejax on the behavior level, `train.peer`): not TrainConfig agents.
+PEER_AGENTS = ("ppo", "pqn")

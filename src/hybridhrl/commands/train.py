@@ -21,7 +21,7 @@ import argparse
 import json
 from pathlib import Path
 
-from hybridhrl.agents.names import AGENTS
+from hybridhrl.agents.names import AGENTS, PEER_AGENTS
 from hybridhrl.commands import (
     UserError,
     add_scenario_argument,
@@ -33,7 +33,6 @@ from hybridhrl.commands import (
 )
 from hybridhrl.train.names import EXPLORATION_READINGS, PRESETS
 
-PPO = "ppo"  # the peer learner (hybridhrl.train.ppo), not a TrainConfig agent
 # The files a run leaves in --out: their presence marks a folder as holding a run.
 RUN_FILES = ("state.ckpt", "policy.ckpt", "best.ckpt", "curves.csv", "summary.json",
              "eval.json")
@@ -44,11 +43,12 @@ OWN_OPTIONS = {"scenario": "--scenario", "agent": "--agent", "num_seeds": "--see
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_scenario_argument(p, allow_both=False, default="left-turn")
-    p.add_argument("--agent", default="hybrid2", type=choice_type(AGENTS + (PPO,), "agent"),
-                   metavar="AGENT", help=f"one of {', '.join(AGENTS)}, or {PPO}: rejax PPO on "
-                   "the behavior level, the peer learner (needs hybridhrl[rl]; --preset "
+    p.add_argument("--agent", default="hybrid2",
+                   type=choice_type(AGENTS + PEER_AGENTS, "agent"), metavar="AGENT",
+                   help=f"one of {', '.join(AGENTS)}, or a peer learner ({', '.join(PEER_AGENTS)}"
+                   "): rejax's PPO or PQN on the behavior level (needs hybridhrl[rl]; --preset "
                    "smoke, quick or paper, --steps are env steps per seed, --set fields of "
-                   "hybridhrl.train.ppo.PPOConfig) (default: hybrid2)")
+                   "hybridhrl.train.ppo.PPOConfig or train.pqn.PQNConfig) (default: hybrid2)")
     p.add_argument("--preset", default="quick",
                    help=f"{', '.join(PRESETS)} or a path to a JSON config (default: quick)")
     p.add_argument("--seeds", type=int_in(1, 1024), default=None,
@@ -181,39 +181,42 @@ def _check_tensorboard(args) -> None:
         raise UserError(f"--tensorboard needs tensorboardX: {INSTALL_HINT}") from None
 
 
-def run_ppo_command(args) -> int:
-    """`--agent ppo`: rejax PPO's run (train.ppo.run_ppo) into --out."""
+def run_peer_command(args) -> int:
+    """`--agent ppo|pqn`: the peer learner's run (train.peer.run_peer) into --out."""
+    agent = args.agent
     for flag, given in (("--resume", args.resume), ("--reading", args.reading is not None),
                         ("--tensorboard", args.tensorboard)):
         if given:
-            raise UserError(f"{flag} is not available with --agent ppo (rejax trains in one "
-                            "program: no checkpoints to resume, no curves)")
+            raise UserError(f"{flag} is not available with --agent {agent} (rejax trains in "
+                            "one program: no checkpoints to resume, no curves)")
     if args.out is None:
-        raise UserError("--agent ppo needs --out (the run folder: policy.ckpt, eval.json)")
+        raise UserError(f"--agent {agent} needs --out (the run folder: policy.ckpt, eval.json)")
     out = check_out(args.out, None, resume=False)
     try:
-        from hybridhrl.train import ppo
+        from hybridhrl.train import peer
+
+        peer.learner(agent)
     except ImportError as err:
-        raise UserError(f"--agent ppo needs the rl extra: pip install 'hybridhrl[rl]' "
+        raise UserError(f"--agent {agent} needs the rl extra: pip install 'hybridhrl[rl]' "
                         f"({err})") from None
-    if args.preset not in ppo.PRESET_STEPS:
-        raise UserError(f"--preset {args.preset!r}: with --agent ppo choose one of "
-                        f"{', '.join(ppo.PRESET_STEPS)}")
+    if args.preset not in peer.PRESET_STEPS:
+        raise UserError(f"--preset {args.preset!r}: with --agent {agent} choose one of "
+                        f"{', '.join(peer.PRESET_STEPS)}")
     over = parse_overrides(args.set)
     _own_option_conflicts(over, args)
-    base = ppo.ppo_preset(args.preset, args.scenario.replace("-", "_"),
-                          args.seeds if args.seeds is not None else 1).to_dict()
+    base = peer.preset_config(agent, args.preset, args.scenario.replace("-", "_"),
+                              args.seeds if args.seeds is not None else 1).to_dict()
     if args.steps is not None:
         over["total_steps"] = args.steps
-    config = ppo.from_dict({**base, **over, "network": {**base["network"],
-                                                         **over.get("network", {})}})
+    config = peer.config_from_dict({**base, **over, "network": {**base["network"],
+                                                                **over.get("network", {})}})
     from hybridhrl.evaluate.seeds import train_seed
 
     make_dir(out)
-    summary = ppo.run_ppo(config, out, seed=train_seed(0) if args.seed is None else args.seed,
-                          final_eval=not args.no_eval,
-                          log=(lambda *_: None) if args.no_progress else print)
-    print(f"trained ppo on {config.scenario}: {config.num_seeds} seed(s), "
+    summary = peer.run_peer(config, out, seed=train_seed(0) if args.seed is None else args.seed,
+                            final_eval=not args.no_eval,
+                            log=(lambda *_: None) if args.no_progress else print)
+    print(f"trained {agent} on {config.scenario}: {config.num_seeds} seed(s), "
           f"{summary['env_steps_per_seed']} env steps per seed, {summary['wall_s']:.1f} s "
           f"({summary['env_steps_per_s']:,.0f} env steps/s in training)")
     if summary.get("final_eval"):
@@ -224,8 +227,8 @@ def run_ppo_command(args) -> int:
 
 
 def run(args) -> int:
-    if args.agent == PPO:
-        return run_ppo_command(args)
+    if args.agent in PEER_AGENTS:
+        return run_peer_command(args)
     if args.resume and args.out is None:
         raise UserError("--resume needs --out (the run folder to continue)")
     config = build_config(args)

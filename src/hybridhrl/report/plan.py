@@ -5,9 +5,9 @@ not trained), the two- and three-layer HybridHRL agents, flat Double DQN and the
 agent without heuristic exploration (the ablation), and the two-layer agent with Algorithm 2
 read as the paper's prose has it (`paper_text`: epsilon is the probability of following the
 rule) beside the default reading (`paper_box`: the rule plus Gaussian noise). Beside them, two
-references beyond the paper: the look-ahead planner (evaluated) and rejax PPO on the behavior
-level (`train.ppo`). Each learned method trains its N seeds side by side in one process
-(`hybridhrl train --seeds N`; PPO: one vmapped program).
+references beyond the paper: the look-ahead planner (evaluated) and the peer learners, rejax's
+PPO and PQN on the behavior level (`train.peer`). Each learned method trains its N seeds side
+by side in one process (`hybridhrl train --seeds N`; a peer learner: one vmapped program).
 """
 
 from __future__ import annotations
@@ -15,11 +15,13 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from hybridhrl.agents.names import PEER_AGENTS
+
 SCENARIOS = ("left_turn", "go_straight")
 PAPER_METHODS = ("rule", "hybrid2", "hybrid3", "ddqn", "hybrid2-noheur", "hybrid2-text")
 # Beyond the paper: the look-ahead planner (the causal reference, evaluated like the rule)
-# and rejax PPO on the behavior level (the peer learner, `train.ppo`).
-METHODS = (*PAPER_METHODS, "lookahead", "ppo")
+# and the peer learners, rejax's PPO and PQN on the behavior level (`train.peer`).
+METHODS = (*PAPER_METHODS, "lookahead", *PEER_AGENTS)
 EVALUATED = ("rule", "lookahead")  # methods evaluated, not trained (a policy name each)
 # The methods a preset runs unless --methods says otherwise: `smoke` (the fast check of the
 # pipeline) leaves out the references beyond the paper (the look-ahead plans for about 13
@@ -42,7 +44,8 @@ LABELS = {"rule": "rule", "hybrid2": "HybridHRL 2-layer", "hybrid3": "HybridHRL 
           "ddqn": "flat Double DQN", "hybrid2-noheur": "2-layer, no heuristic exploration",
           "hybrid2-text": "2-layer, Algorithm 2 as the prose reads it (paper_text)",
           "lookahead": "look-ahead planner (causal reference)",
-          "ppo": "rejax PPO, behavior level (peer learner)"}
+          "ppo": "rejax PPO, behavior level (peer learner)",
+          "pqn": "rejax PQN, behavior level (peer learner)"}
 PAPER_ROW = {
     "left_turn": {"rule": "Rule", "hybrid2": "HybridHRL"},
     "go_straight": {"rule": "Rule", "hybrid2": "HybridHRL 2-layer",
@@ -66,8 +69,8 @@ class PlannedRun:
     @property
     def logs_curves(self) -> bool:
         """Whether the run writes held-out curves (curves.csv): every method that
-        `hybridhrl train` trains; not PPO, which rejax trains in one program."""
-        return self.trains and self.method != "ppo"
+        `hybridhrl train` trains; not a peer learner, which rejax trains in one program."""
+        return self.trains and self.method not in PEER_AGENTS
 
     @property
     def agent(self) -> str:

@@ -3,8 +3,8 @@
     DIR/reproduce.json        what this folder reproduces: version, preset, seeds, cases, world
     DIR/runs/<scenario>/rule/eval.json          the rule (and the look-ahead) on the test cases
     DIR/runs/<scenario>/<method>/               a `hybridhrl train --out` folder per method
-                                                (PPO: `train.ppo.run_ppo`'s, the same files
-                                                but curves.csv)
+                                                (a peer learner: `train.peer.run_peer`'s,
+                                                the same files but curves.csv)
     DIR/report.md, DIR/fig_*.png                the tables and figures
 
 Finished runs are reused and an unfinished training resumes from its `state.ckpt`, so an
@@ -28,6 +28,7 @@ import jax
 
 from hybridhrl import __version__
 from hybridhrl._io import atomic_write_json, atomic_write_text
+from hybridhrl.agents.names import PEER_AGENTS
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.brakes import brake_moments, summarize_moments
 from hybridhrl.evaluate.calibration import measured_flow
@@ -116,9 +117,9 @@ def run_done(folder: Path, run: PlannedRun) -> bool:
 
 
 def execute(run: PlannedRun, folder: Path, episodes: int) -> None:
-    """Evaluate the rule or the look-ahead, train (resuming) the learned method or train
-    PPO (from the start: its one program has no checkpoints; its progress lines go to
-    `folder`/progress.log), into `folder`. Turns on
+    """Evaluate the rule or the look-ahead, train (resuming) the learned method or train a
+    peer learner (from the start: its one program has no checkpoints; its progress lines go
+    to `folder`/progress.log), into `folder`. Turns on
     JAX's persistent compilation cache (a worker process is a fresh interpreter): runs that
     compile the same program (the evaluations of the 2-layer variants, the figures'
     rollouts at other densities) compile it once."""
@@ -130,15 +131,15 @@ def execute(run: PlannedRun, folder: Path, episodes: int) -> None:
         doc.pop("records", None)
         atomic_write_json(folder / "eval.json", doc)
         return
-    if run.method == "ppo":
-        from hybridhrl.train.ppo import ppo_preset, run_ppo
+    if run.method in PEER_AGENTS:
+        from hybridhrl.train.peer import preset_config, run_peer
 
         def log(line: str) -> None:  # a worker's progress, for `tail -f`
             with open(folder / "progress.log", "a", encoding="utf-8") as f:
                 f.write(line + "\n")
 
-        run_ppo(ppo_preset(run.preset, run.scenario, run.seeds), folder, seed=train_seed(0),
-                test_cases=episodes, log=log)
+        run_peer(preset_config(run.method, run.preset, run.scenario, run.seeds), folder,
+                 seed=train_seed(0), test_cases=episodes, log=log)
         return
     config = load_preset(run.preset, scenario=run.scenario, agent=run.agent,
                          num_seeds=run.seeds, **run.overrides)

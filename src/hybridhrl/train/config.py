@@ -20,7 +20,12 @@ import numpy as np
 
 from hybridhrl._checks import check_choice, check_int, check_range
 from hybridhrl._io import CONFIG_DIR
-from hybridhrl.agents.names import AGENT_ARCHITECTURE, AGENTS, HEURISTIC_AGENTS
+from hybridhrl.agents.names import (
+    AGENT_ARCHITECTURE,
+    AGENTS,
+    HEURISTIC_AGENTS,
+    PEER_AGENTS,
+)
 from hybridhrl.control.pid import CONTROLLERS
 from hybridhrl.env.params import OBSERVATION_MODES, default_params, param_names
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
@@ -455,11 +460,11 @@ def check_checkpoint_config(path, config: dict) -> None:
     without it."""
     from hybridhrl.agents.checkpoint import CheckpointError
 
-    if config.get("agent") == "ppo":  # a PPO run's (train.ppo.PPOConfig)
-        from hybridhrl.train.ppo import from_dict as ppo_config
+    if config.get("agent") in PEER_AGENTS:  # a peer learner's run (train.peer)
+        from hybridhrl.train.peer import config_from_dict
 
         try:
-            ppo_config(config)
+            config_from_dict(config)
         except (TypeError, ValueError) as err:
             raise CheckpointError(f"checkpoint {str(path)!r} has a config this version "
                                   f"cannot read ({err})") from None
