@@ -25,6 +25,7 @@ from hybridhrl.train import peer, pqn  # noqa: E402
     ("td_lambda", 1.5, "PQNConfig.td_lambda = 1.5 must be <= 1"),
     ("eps_end", -0.1, "PQNConfig.eps_end"),
     ("gamma", float("inf"), "PQNConfig.gamma"),
+    ("observation", "full", "PQNConfig.observation = 'full' is not allowed"),
 ])
 def test_a_bad_config_value_is_refused_by_name(field, value, words):
     with pytest.raises(ValueError, match=re.escape(words)):
@@ -46,12 +47,16 @@ def test_the_header_round_trips_and_fixes_the_network():
 
 
 def test_a_tiny_run_ships_what_rejax_trained_and_loads_as_a_policy(tmp_path):
-    """2 seeds of 2^15 steps (the smoke preset's program)."""
+    """2 seeds of 2^15 steps (the smoke preset's program), with the `conflict_time`
+    observation (33 features: the network, the checkpoint and the harness follow it)."""
+    import dataclasses
+
     from hybridhrl.env.levels import clip_observation
     from hybridhrl.evaluate.policies import load_policy
     from hybridhrl.train.config import check_checkpoint_config
 
-    config = peer.preset_config("pqn", "smoke", "go_straight", num_seeds=2)
+    config = dataclasses.replace(peer.preset_config("pqn", "smoke", "go_straight", num_seeds=2),
+                                 observation="conflict_time")
     summary = peer.run_peer(config, tmp_path, seed=5, test_cases=4, log=lambda *_: None)
     doc = json.loads((tmp_path / "summary.json").read_text())
     assert doc["finished"] and doc["env_steps_per_seed"] == config.total_steps
@@ -62,7 +67,8 @@ def test_a_tiny_run_ships_what_rejax_trained_and_loads_as_a_policy(tmp_path):
     ts = summary["state"]
     policy = load_policy(str(tmp_path), "go_straight", train_seed=1)
     assert isinstance(policy, PPOPolicy) and policy.name == "pqn"
-    obs = clip_observation(ts.last_obs[1])  # (envs, 24)
+    assert policy.observation == "conflict_time" and policy.actor.kernels[0].shape == (33, 64)
+    obs = clip_observation(ts.last_obs[1])  # (envs, 33)
     params = jax.tree_util.tree_map(lambda x: x[1], ts.q_ts.params)
     q = pqn.make_algo(config).agent.apply(params, obs)
     np.testing.assert_allclose(jax.vmap(policy.actor)(obs), q, rtol=1e-4, atol=1e-4)

@@ -35,10 +35,12 @@ import jax
 import numpy as np
 
 from hybridhrl import __version__
+from hybridhrl._checks import check_choice
 from hybridhrl._io import atomic_write_json
 from hybridhrl.agents import checkpoint as ckpt
 from hybridhrl.agents.ppo import policy_of
 from hybridhrl.env.gym_registration import ENV_IDS
+from hybridhrl.env.params import OBSERVATION_MODES
 from hybridhrl.evaluate.harness import evaluate_policy
 from hybridhrl.evaluate.seeds import NUM_TEST_CASES
 from hybridhrl.scenarios.base import SCENARIO_NAMES
@@ -62,6 +64,8 @@ class PeerConfig:
     total_steps: env steps per seed, a multiple of num_envs x num_steps (one iteration).
     num_envs x num_steps: the rollout of one iteration, split into num_minibatches for each
       of num_epochs passes.
+    observation: the env's observation mode (`env.params.OBSERVATION_MODES`; the paper's by
+      default, as the HybridHRL `paper` preset).
     env_overrides: flat EnvParams overrides of the training world.
     """
 
@@ -78,10 +82,12 @@ class PeerConfig:
     num_epochs: int = 4
     learning_rate: float = 3e-4
     gamma: float = 0.99
+    observation: str = "paper"
     env_overrides: dict = dataclasses.field(default_factory=lambda: dict(TRAIN_WORLD))
 
     def __post_init__(self):
         check_config(self, ("learning_rate", "gamma", *self.NUMBERS))
+        check_choice(type(self).__name__, "observation", self.observation, OBSERVATION_MODES)
         object.__setattr__(self, "env_overrides", dict(self.env_overrides))
 
     @property
@@ -99,8 +105,7 @@ class PeerConfig:
         d = {k: v for k, v in dataclasses.asdict(self).items() if k not in network}
         if math.isinf(d.get("max_grad_norm", 0.0)):
             d["max_grad_norm"] = None  # JSON has no infinity
-        return {"agent": self.agent, "observation": "paper", "action_level": "behavior",
-                "network": network, **d}
+        return {"agent": self.agent, "action_level": "behavior", "network": network, **d}
 
 
 def learner(agent: str):
@@ -169,7 +174,7 @@ def header_fields(d: dict, cls, network: dict) -> dict:
     naming an unknown or inconsistent field."""
     o = cls.__name__
     d = dict(d)
-    fixed = {"agent": cls.agent, "observation": "paper", "action_level": "behavior"}
+    fixed = {"agent": cls.agent, "action_level": "behavior"}
     for key, value in fixed.items():
         if d.pop(key, value) != value:
             raise ValueError(f"{o}: {key} must be {value!r}")
@@ -200,7 +205,8 @@ def make_env(config):
     from hybridhrl.env import gymnax as hgx
 
     env_id = next(i for i, s in ENV_IDS.items() if s == config.scenario)
-    return hgx.make(env_id, action_level="behavior", **config.env_overrides)
+    return hgx.make(env_id, action_level="behavior", observation=config.observation,
+                    **config.env_overrides)
 
 
 def rejax_options(config) -> dict:
