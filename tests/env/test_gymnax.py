@@ -4,6 +4,7 @@ through it. Envs use the smallest static shapes (3 vehicle slots) to keep compil
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -178,6 +179,33 @@ def test_options_set_the_world_and_equal_options_hash_equal():
     assert same == env and hash(same) == hash(env) and other != env
     _, plain = hgx.make(IDS[0])
     assert plain.world.scene.density == 10.0  # the calibrated default
+
+
+def test_action_repeat_holds_the_action_sums_rewards_and_stops_at_the_end():
+    """A step of action_repeat=3 is three env steps (one key each, split from the step's key)
+    with their rewards summed; once an inner step ends the episode, the rest are masked."""
+    rep, params = hgx.make(IDS[1], action_level="behavior", action_repeat=3)
+    one, _ = hgx.make(IDS[1], action_level="behavior")
+    assert rep != one and "action_repeat=3" in repr(rep)
+    _, state = one.reset_env(jax.random.PRNGKey(0), params)
+    key = jax.random.PRNGKey(1)
+    obs3, state3, reward3, done3, info3 = jax.jit(rep.step_env)(key, state, 1, params)
+    st, total = state, 0.0
+    for k in jax.random.split(key, 3):
+        obs, st, reward, done, info = one.step_env(k, st, 1, params)
+        total += float(reward)
+    assert int(state3.step) == int(state.step) + 3 and not bool(done3)
+    np.testing.assert_allclose(reward3, total, rtol=1e-5)
+    np.testing.assert_allclose(obs3, obs, rtol=1e-5, atol=1e-5)  # jit against eager
+    # The ego one step from the time limit: the first inner step ends the episode.
+    last = jnp.asarray(params.world.max_steps - 1, state.step.dtype)
+    late = eqx.tree_at(lambda s: s.step, state, last)
+    obs_e, state_e, reward_e, done_e, info_e = one.step_env(key, late, 1, params)
+    out = rep.step_env(key, late, 1, params)
+    assert bool(done_e) and bool(out[3]) and int(out[1].step) == int(state_e.step)
+    np.testing.assert_allclose(out[2], reward_e, rtol=1e-6)
+    with pytest.raises(ValueError, match="action_repeat = 0 must be an integer >= 1"):
+        hgx.make(IDS[1], action_level="behavior", action_repeat=0)
 
 
 @pytest.mark.parametrize(("kwargs", "words"), [

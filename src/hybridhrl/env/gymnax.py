@@ -11,7 +11,11 @@ keyword options those of `gym.make`: `action_level` ('continuous' by default, 'd
 `throttle_bins`, `steering_bins`, `waypoint_grid`, and any `EnvParams` field by its flat or
 `group.field` name (`density=12.0`, `forced_brake_is_collision=True`,
 `**{"idm.max_accel": 2.0}`). An unknown or out-of-range option is a ValueError naming it.
-One option more than Gymnasium's: `reward_layer` (below).
+Two options more than Gymnasium's: `reward_layer` (below) and `action_repeat` (default 1):
+each `step` applies the action for that many 0.1 s env steps (the behavior level: the option
+is held while its controller drives), sums their rewards undiscounted, and stops at the step
+that ends the episode (the later inner steps are masked: state, obs and info stay the ending
+step's). The time limit stays in env steps (`max_steps_in_episode`).
 
 gymnax conventions: `step` resets an ended episode in the same call (the returned obs and state
 are the new episode's; `info["terminated"]`, `info["truncated"]` and the reward are the ended
@@ -49,6 +53,7 @@ from __future__ import annotations
 from typing import Any
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from gymnax.environments import environment, spaces
@@ -86,10 +91,14 @@ class HybridHRLGymnax(environment.Environment):
     """One scenario at one action level as a gymnax `Environment` (see the module doc)."""
 
     def __init__(self, env_id: str, config: EnvConfig, level: ActionLevel,
-                 reward_layer: str, overrides: tuple = ()):
+                 reward_layer: str, overrides: tuple = (), action_repeat: int = 1):
         if reward_layer not in REWARD_LAYERS:
             raise ValueError(f"reward_layer = {reward_layer!r} is not allowed; choose one of "
                              f"{list(REWARD_LAYERS)}")
+        if not isinstance(action_repeat, int) or isinstance(action_repeat, bool) \
+                or action_repeat < 1:
+            raise ValueError(f"action_repeat = {action_repeat!r} must be an integer >= 1")
+        self.action_repeat = action_repeat
         self.env_id = env_id
         self.env = IntersectionEnv(config)
         self.level = level
@@ -98,7 +107,8 @@ class HybridHRLGymnax(environment.Environment):
         self._default = default_params(config.scenario, **dict(self.overrides))
 
     def _key(self):
-        return (self.env_id, self.env.config, self.level, self.reward_layer, self.overrides)
+        return (self.env_id, self.env.config, self.level, self.reward_layer, self.overrides,
+                self.action_repeat)
 
     # Hash and compare by configuration: gymnax jits `step`/`reset` with `self` static.
     def __hash__(self):
@@ -109,7 +119,8 @@ class HybridHRLGymnax(environment.Environment):
 
     def __repr__(self):
         return (f"HybridHRLGymnax({self.env_id!r}, action_level={self.level.level!r}, "
-                f"reward_layer={self.reward_layer!r}, {self.env.config!r})")
+                f"reward_layer={self.reward_layer!r}, action_repeat={self.action_repeat}, "
+                f"{self.env.config!r})")
 
     @property
     def default_params(self) -> GymnaxParams:
@@ -141,7 +152,25 @@ class HybridHRLGymnax(environment.Environment):
         return clip_observation(obs), state
 
     def step_env(self, key, state: EnvState, action, params: GymnaxParams):
-        """One transition without reset: (obs (D,), state, reward, done, info)."""
+        """One transition without reset: (obs (D,), state, reward, done, info), over
+        `action_repeat` env steps (module doc; one key each, split from `key`)."""
+        if self.action_repeat == 1:
+            return self._env_step(key, state, action, params)
+        keys = jax.random.split(key, self.action_repeat)
+
+        def inner(carry, k):
+            obs, st, reward, done, info = carry
+            new = self._env_step(k, st, action, params)
+            keep = lambda n, o: jnp.where(done, o, n)  # noqa: E731 (the ended step's stay)
+            obs, st, info = jax.tree_util.tree_map(keep, (new[0], new[1], new[4]),
+                                                   (obs, st, info))
+            return (obs, st, reward + jnp.where(done, 0.0, new[2]), done | new[3], info), None
+
+        out, _ = jax.lax.scan(inner, self._env_step(keys[0], state, action, params), keys[1:])
+        return out
+
+    def _env_step(self, key, state: EnvState, action, params: GymnaxParams):
+        """One env step without reset: (obs (D,), state, reward, done, info)."""
         w = params.world
         cont, option = self.level.decode(action, state, w)
         obs, state, reward, term, trunc, info = self.env.step(key, state, cont, w)
@@ -161,7 +190,7 @@ class HybridHRLGymnax(environment.Environment):
 
 
 _ENV_OPTIONS = ("action_level", "max_vehicles", "observation", "throttle_bins",
-                "steering_bins", "waypoint_grid", "reward_layer")
+                "steering_bins", "waypoint_grid", "reward_layer", "action_repeat")
 
 
 def make(env_id: str, **kwargs: Any) -> tuple[HybridHRLGymnax, GymnaxParams]:
@@ -185,7 +214,8 @@ def make(env_id: str, **kwargs: Any) -> tuple[HybridHRLGymnax, GymnaxParams]:
     level = ActionLevel(scenario, level_name, *bins, opts.get("waypoint_grid"))
     overrides = tuple((name, _one_number(name, value)) for name, value in kwargs.items())
     env = HybridHRLGymnax(env_id, config, level,
-                          opts.get("reward_layer", LEVEL_REWARD[level_name]), overrides)
+                          opts.get("reward_layer", LEVEL_REWARD[level_name]), overrides,
+                          opts.get("action_repeat", 1))
     return env, env.default_params
 
 
