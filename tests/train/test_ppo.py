@@ -47,7 +47,7 @@ def test_presets_budgets_and_the_header_round_trip():
     assert d["agent"] == "ppo" and d["max_grad_norm"] is None  # JSON has no infinity
     assert peer.config_from_dict(json.loads(json.dumps(d))) == paper
     with pytest.raises(ValueError, match="unknown field 'dropout'"):
-        ppo.from_dict({**d, "dropout": 0.1})
+        peer.config_from_dict({**d, "dropout": 0.1})
     with pytest.raises(ValueError, match="preset"):
         peer.preset_config("ppo", "huge", "left_turn")
     with pytest.raises(ValueError, match="not a peer learner"):

@@ -39,11 +39,11 @@ def test_the_header_round_trips_and_fixes_the_network():
                                                     "layer_norm": True}
     assert peer.config_from_dict(json.loads(json.dumps(d))) == paper
     with pytest.raises(ValueError, match="network.layer_norm must be True"):
-        pqn.from_dict({**d, "network": {**d["network"], "layer_norm": False}})
+        peer.config_from_dict({**d, "network": {**d["network"], "layer_norm": False}})
     with pytest.raises(ValueError, match=re.escape("network.hidden must be [64, 64]")):
-        pqn.from_dict({**d, "network": {**d["network"], "hidden": [32]}})
+        peer.config_from_dict({**d, "network": {**d["network"], "hidden": [32]}})
     with pytest.raises(ValueError, match="unknown field 'clip_eps'"):
-        pqn.from_dict({**d, "clip_eps": 0.2})  # a PPO field
+        peer.config_from_dict({**d, "clip_eps": 0.2})  # a PPO field
 
 
 def test_a_tiny_run_ships_what_rejax_trained_and_loads_as_a_policy(tmp_path):

@@ -13,8 +13,8 @@ evaluated by the project's harness on the test cases as every other method. No
 validation-based selection: the library used as it comes.
 
 A learner's module gives its frozen config class (static, shape-fixing fields apart from the
-algorithm's numbers; `agent`, `to_dict`, `iteration_steps`), `from_dict(header config)`,
-`CONFIG` (that class), `SMOKE_ROLLOUT` (the smoke preset's small program), `make_algo(config,
+algorithm's numbers; `agent`, `to_dict`, `iteration_steps`; `config_from_dict` reads it
+back), `CONFIG` (that class), `SMOKE_ROLLOUT` (the smoke preset's small program), `make_algo(config,
 report)` (the rejax algorithm) and `actors_of(train state, config)` (the seeds' networks as one
 stacked `agents.ppo.PPOActor`).
 
@@ -128,8 +128,10 @@ def preset_config(agent: str, preset: str, scenario: str, num_seeds: int = 1):
 
 
 def config_from_dict(d: dict):
-    """The config of a peer run's header config (`d["agent"]` names the learner)."""
-    return learner(d.get("agent")).from_dict(d)
+    """The config of a peer run's header config, `to_dict`'s output (`d["agent"]` names the
+    learner; ValueError naming an unknown or inconsistent field)."""
+    cls = learner(d.get("agent")).CONFIG
+    return cls(**header_fields(d, cls))
 
 
 def check_config(config, numbers: tuple[str, ...]) -> None:
@@ -167,36 +169,30 @@ def iterations_per_report(config) -> int:
     return min(d for d in range(1, n + 1) if n % d == 0 and n // d <= PROGRESS_POINTS)
 
 
-def header_fields(d: dict, cls, network: dict) -> dict:
-    """The keyword arguments of `cls` (a peer config class) from its header config `d`.
-    `network`: the `d["network"]` keys read as fields, with their defaults (a key the class
-    fixes maps to None: it must hold the class's value, and is not a field). ValueError
-    naming an unknown or inconsistent field."""
+def header_fields(d: dict, cls) -> dict:
+    """The keyword arguments of `cls` (a peer config class) from its header config `d`: the
+    `network` keys that are fields of `cls` become fields (absent ones keep their defaults);
+    those the class fixes (`NETWORK_FIXED`) must hold its value. ValueError naming an unknown
+    or inconsistent field."""
     o = cls.__name__
     d = dict(d)
-    fixed = {"agent": cls.agent, "action_level": "behavior"}
-    for key, value in fixed.items():
+    for key, value in (("agent", cls.agent), ("action_level", "behavior")):
         if d.pop(key, value) != value:
             raise ValueError(f"{o}: {key} must be {value!r}")
-    net = dict(d.pop("network", {}))
-    for key, default in network.items():
-        value = net.pop(key, default)
-        if default is None:  # fixed by the class: checked, not a field
-            want = cls.NETWORK_FIXED[key]
-            if value is not None and value != want:
-                raise ValueError(f"{o}: network.{key} must be {want!r}")
-        else:
-            d[key] = value
-    if net:
-        raise ValueError(f"{o}: unknown field 'network.{next(iter(net))}'")
     known = {f.name for f in dataclasses.fields(cls)}
+    for key, value in dict(d.pop("network", {})).items():
+        if key in known:
+            d[key] = value
+        elif key in cls.NETWORK_FIXED:
+            if value != cls.NETWORK_FIXED[key]:
+                raise ValueError(f"{o}: network.{key} must be {cls.NETWORK_FIXED[key]!r}")
+        else:
+            raise ValueError(f"{o}: unknown field 'network.{key}'")
     unknown = [k for k in d if k not in known]
     if unknown:
         raise ValueError(f"{o}: unknown field {unknown[0]!r}")
     if d.get("max_grad_norm", 0.0) is None:
         d["max_grad_norm"] = math.inf
-    if "hidden" in d:
-        d["hidden"] = tuple(d["hidden"])
     return d
 
 

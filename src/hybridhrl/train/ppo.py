@@ -16,7 +16,6 @@ from typing import ClassVar
 from hybridhrl.agents.ppo import ACTIVATIONS, PPOActor
 from hybridhrl.train.peer import (
     PeerConfig,
-    header_fields,
     rejax_options,
 )
 
@@ -54,12 +53,6 @@ class PPOConfig(PeerConfig):
 
 
 CONFIG = PPOConfig
-
-
-def from_dict(d: dict) -> PPOConfig:
-    """The PPOConfig of `to_dict`'s output (ValueError naming an unknown field)."""
-    return PPOConfig(**header_fields(d, PPOConfig,
-                                     {"hidden": (64, 64), "activation": "swish"}))
 
 
 def make_algo(config: PPOConfig):

@@ -22,7 +22,6 @@ from typing import ClassVar
 from hybridhrl.agents.ppo import PPOActor
 from hybridhrl.train.peer import (
     PeerConfig,
-    header_fields,
     rejax_options,
 )
 
@@ -45,7 +44,7 @@ class PQNConfig(PeerConfig):
                                      "layer_norm": True}
     NUMBERS: ClassVar[tuple] = ("td_lambda", "eps_start", "eps_end", "exploration_fraction",
                                 "max_grad_norm")
-    hidden: ClassVar[tuple] = (64, 64)
+    hidden: ClassVar[tuple] = tuple(NETWORK_FIXED["hidden"])
 
     td_lambda: float = 0.9
     eps_start: float = 1.0
@@ -61,12 +60,6 @@ class PQNConfig(PeerConfig):
 
 
 CONFIG = PQNConfig
-
-
-def from_dict(d: dict) -> PQNConfig:
-    """The PQNConfig of `to_dict`'s output (ValueError naming an unknown field)."""
-    return PQNConfig(**header_fields(d, PQNConfig,
-                                     dict.fromkeys(PQNConfig.NETWORK_FIXED)))
 
 
 def make_algo(config: PQNConfig):
