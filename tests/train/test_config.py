@@ -33,6 +33,14 @@ def test_bad_values_name_the_field():
         from_dict({"lr": 0.1})
     with pytest.raises(ValueError, match="preset"):
         load_preset("huge")
+    with pytest.raises(ValueError, match="TrainConfig.option_sequence = 3 must divide "
+                                         "batch_size = 128"):
+        TrainConfig(batch_size=128, option_sequence=3)
+    with pytest.raises(ValueError, match="TrainConfig.option_lambda = 0.9 needs "
+                                         "option_sequence > 1"):
+        TrainConfig(option_lambda=0.9)
+    with pytest.raises(ValueError, match="TrainConfig.option_lambda"):
+        TrainConfig(option_lambda=1.5, option_sequence=4)
 
 
 def test_overrides_merge_nested():

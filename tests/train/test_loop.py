@@ -72,6 +72,25 @@ def test_option_replay_holds_one_entry_per_finished_option():
     np.testing.assert_allclose(np.asarray(s.option_replay.data.discount)[0, :4], gamma)
 
 
+def test_option_runs_chain_each_envs_consecutive_options_and_learn():
+    from tests.train.conftest import tiny_config
+
+    config = tiny_config(option_hold=2, num_seeds=1, option_sequence=4, option_lambda=0.9,
+                         total_steps=40, chunk_steps=40)
+    program = make_train(config)
+    s, m = program.chunk(program.init(seed_keys(2, 1)))
+    data, links = s.option_replay.data, s.option_links
+    size = int(s.option_replay.size[0])
+    nxt = np.asarray(links.next)[0, :size]
+    assert (nxt >= 0).sum() > size // 2  # most options have a successor
+    obs, next_obs = np.asarray(data.obs)[0], np.asarray(data.next_obs)[0]
+    for i in np.flatnonzero(nxt >= 0):  # a successor starts where its option ended
+        np.testing.assert_array_equal(obs[nxt[i]], next_obs[i])
+    discount = np.asarray(data.discount)[0, :size]
+    assert (nxt[discount == 0] < 0).all()  # a termination ends the chain
+    assert np.isfinite(np.asarray(m["loss_b"])).all() and float(m["loss_b"][0]) > 0
+
+
 def test_chunk_metrics_carry_each_layers_q_statistics(program):
     _, m = program.chunk(program.init(seed_keys(6, 2)))
     for layer in ("b", "t", "s"):

@@ -5,7 +5,13 @@ from __future__ import annotations
 import jax.numpy as jnp
 import pytest
 
-from hybridhrl.train.losses import double_q_learning, double_q_target, huber_loss, n_step_return
+from hybridhrl.train.losses import (
+    double_q_learning,
+    double_q_target,
+    huber_loss,
+    n_step_return,
+    q_lambda_targets,
+)
 
 
 def test_double_q_target_selects_online_evaluates_target():
@@ -60,3 +66,28 @@ def test_large_margin_loss_against_hand_computed_values():
     # Row 2: max(1 + .8, 1.5, .8) - 1.5 = 0.3 (leads, but by less than the margin).
     np.testing.assert_allclose(large_margin_loss(q, a, 0.8), [1.8, 0.0, 0.3], atol=1e-6)
 
+
+
+def test_q_lambda_targets_against_hand_computed_values():
+    r = jnp.array([1.0, 2.0, 3.0])
+    d = jnp.array([0.9, 0.9, 0.9])
+    v = jnp.array([10.0, 20.0, 30.0])  # bootstrap values at each next state
+    cont = jnp.array([1.0, 1.0, 0.0])  # the run's last transition has no successor
+    g2 = 3 + 0.9 * 30  # 30.0
+    g1 = 2 + 0.9 * (0.5 * 20 + 0.5 * g2)  # 24.5
+    g0 = 1 + 0.9 * (0.5 * 10 + 0.5 * g1)  # 16.525
+    assert q_lambda_targets(r, d, v, cont, 0.5).tolist() == pytest.approx([g0, g1, g2])
+    # lambda 0: every target is one-step; lambda 1: the discounted return to the run's end.
+    assert q_lambda_targets(r, d, v, cont, 0.0).tolist() == pytest.approx([10.0, 20.0, 30.0])
+    assert q_lambda_targets(r, d, v, cont, 1.0)[0] == pytest.approx(
+        1 + 0.9 * (2 + 0.9 * (3 + 0.9 * 30)))
+
+
+def test_q_lambda_targets_stop_at_a_cut_and_a_termination():
+    r, v = jnp.array([1.0, 2.0, 3.0]), jnp.array([10.0, 20.0, 30.0])
+    # A cut after t = 0 (truncation: the next entry is another episode's): t = 0 bootstraps.
+    cut = q_lambda_targets(r, jnp.full(3, 0.9), v, jnp.array([0.0, 1.0, 0.0]), 0.9)
+    assert float(cut[0]) == pytest.approx(1 + 0.9 * 10)
+    # A termination at t = 1 (discount 0): nothing after it reaches t = 0.
+    term = q_lambda_targets(r, jnp.array([0.9, 0.0, 0.9]), v, jnp.array([1.0, 1.0, 0.0]), 1.0)
+    assert term.tolist() == pytest.approx([1 + 0.9 * 2, 2.0, 3 + 0.9 * 30])

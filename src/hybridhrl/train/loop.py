@@ -50,8 +50,18 @@ from hybridhrl.env.rewards import OUTCOMES, hybrid_reward, trajectory_reward
 from hybridhrl.evaluate.rollout import EpisodeRecord, case_keys, episode_batch
 from hybridhrl.train import exploration as ex
 from hybridhrl.train.config import TrainConfig
-from hybridhrl.train.losses import double_q_learning, huber_loss
-from hybridhrl.train.replay import Replay, add_batch, add_where, init_replay, sample
+from hybridhrl.train.losses import double_q_learning, huber_loss, q_lambda_targets
+from hybridhrl.train.replay import (
+    Links,
+    Replay,
+    add_batch,
+    add_linked,
+    add_where,
+    init_links,
+    init_replay,
+    sample,
+    sample_sequences,
+)
 
 LAYER_KEYS = ("r_behavior", "r_throttle", "r_steering", "r_trajectory")
 # Per-layer learning statistics of the chunk metrics (`layer_stats`, `reduce_chunk`): the
@@ -109,6 +119,7 @@ class TrainState(eqx.Module):
     opt_state: tuple
     replay: Replay  # one Transition per env step (lower layers, flat DDQN)
     option_replay: Replay  # one OptionTransition per finished option (behavior layer)
+    option_links: Links | None  # each env's options chained in order (option_sequence > 1)
     slots: Slots
     explore: ex.ExploreState
     key: jnp.ndarray
@@ -181,6 +192,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
     hub = partial(huber_loss, delta=c.huber_delta)
     option_capacity = max(c.replay_capacity // c.option_hold, c.num_envs) if arch.has_options \
         else c.num_envs  # the flat DDQN never uses it: the smallest buffer of the right shape
+    sequences = arch.has_options and c.option_sequence > 1  # runs of options (Q(lambda))
 
     def rule(th=thresholds) -> RulePolicy:
         return RulePolicy(c.scenario, th, ctrl)
@@ -215,6 +227,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
             opt_state=optimizer.init(eqx.filter(nets, eqx.is_array)),
             replay=init_replay(example_transition(), c.replay_capacity),
             option_replay=init_replay(example_option_transition(), option_capacity),
+            option_links=init_links(option_capacity, c.num_envs) if sequences else None,
             slots=slots, explore=ex.init_explore(e.period_episodes), key=k_run,
             step=jnp.int32(0), updates=jnp.int32(0))
 
@@ -295,9 +308,34 @@ def make_train(config: TrainConfig) -> TrainProgram:
             ep_layers=jnp.where(done[:, None], 0.0, ep_layers),
             ep_len=jnp.where(done, 0, ep_len),
             b_obs=b_obs, b_acc=b_acc, b_disc=b_disc)
-        return slots, explore_state, (transition, option_transition, option_ends), finished
+        return slots, explore_state, (transition, option_transition, option_ends, done), \
+            finished
 
     # ------------------------------------------------------------------ learning
+    def behavior_td(nets, target, ob):
+        """The behavior layer's Q-values, TD errors and their weights on an option batch:
+        single options (paper eq. 4: one-step targets) or, with option_sequence > 1, runs
+        of consecutive options (`sample_sequences`: (data, valid)) and their Q(lambda)
+        targets, the invalid tail of a run weighted 0 (weights None: all count)."""
+        if not sequences:
+            q_b = jax.vmap(nets.behavior)(ob.obs)
+            td_b = double_q_learning(q_b, ob.option, ob.reward, ob.discount,
+                                     jax.vmap(target.behavior)(ob.next_obs),
+                                     jax.vmap(nets.behavior)(ob.next_obs))
+            return q_b, td_b, None
+        ob, valid = ob
+        flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731  (runs x L, ...)
+        q_b = jax.vmap(nets.behavior)(flat(ob.obs))
+        s2 = flat(ob.next_obs)
+        a_star = jnp.argmax(jax.vmap(nets.behavior)(s2), axis=-1)
+        v = jnp.take_along_axis(jax.vmap(target.behavior)(s2), a_star[:, None], axis=-1)[:, 0]
+        continues = jnp.concatenate([valid[:, 1:], jnp.zeros_like(valid[:, :1])], axis=1)
+        g = jax.vmap(q_lambda_targets, (0, 0, 0, 0, None))(
+            ob.reward, ob.discount, v.reshape(valid.shape), continues.astype(jnp.float32),
+            c.option_lambda)
+        q_a = jnp.take_along_axis(q_b, flat(ob.option)[:, None], axis=-1)[:, 0]
+        return q_b, flat(g) - q_a, flat(valid).astype(jnp.float32)
+
     def loss_fn(nets, target, batch: Transition, option_batch: OptionTransition | None):
         """Sum of the layers' Huber TD losses, and each one by name."""
         disc = c.gamma * (1.0 - batch.terminated)
@@ -305,12 +343,9 @@ def make_train(config: TrainConfig) -> TrainProgram:
         losses, stats = {}, {}
         b = b_next = None
         if arch.has_options:
-            ob = option_batch
-            q_b = jax.vmap(nets.behavior)(ob.obs)
-            td_b = double_q_learning(q_b, ob.option, ob.reward, ob.discount,
-                                     jax.vmap(target.behavior)(ob.next_obs),
-                                     jax.vmap(nets.behavior)(ob.next_obs))
-            losses["loss_b"] = hub(td_b).mean()
+            q_b, td_b, w_b = behavior_td(nets, target, option_batch)
+            losses["loss_b"] = hub(td_b).mean() if w_b is None \
+                else (w_b * hub(td_b)).sum() / w_b.sum()
             stats.update(layer_stats("loss_b", q_b, td_b))
             # The lower layers bootstrap under the option the behavior layer would pick at s'
             # (the held option instead measured worse: docs/experiments.md, The learner's
@@ -336,8 +371,12 @@ def make_train(config: TrainConfig) -> TrainProgram:
     def update(key, state: TrainState):
         k_step, k_option = jax.random.split(key)
         batch = sample(state.replay, k_step, c.batch_size)
-        option_batch = sample(state.option_replay, k_option, c.batch_size) \
-            if arch.has_options else None
+        if sequences:
+            option_batch = sample_sequences(state.option_replay, state.option_links, k_option,
+                                            c.batch_size // c.option_sequence, c.option_sequence)
+        else:
+            option_batch = sample(state.option_replay, k_option, c.batch_size) \
+                if arch.has_options else None
         grads, aux = eqx.filter_grad(loss_fn, has_aux=True)(state.nets, state.target, batch,
                                                             option_batch)
         upd, opt_state = optimizer.update(grads, state.opt_state,
@@ -350,14 +389,18 @@ def make_train(config: TrainConfig) -> TrainProgram:
 
     def iteration(state: TrainState, _):
         key, k_env, k_upd = jax.random.split(state.key, 3)
-        slots, explore_state, (transition, option_transition, option_ends), finished = \
+        slots, explore_state, (transition, option_transition, option_ends, done), finished = \
             env_step(k_env, state.nets, state.slots, state.explore, state.step)
+        option_replay, option_links = state.option_replay, state.option_links
+        if sequences:
+            option_replay, option_links = add_linked(option_replay, option_links,
+                                                     option_transition, option_ends, done)
+        elif arch.has_options:
+            option_replay = add_where(option_replay, option_transition, option_ends)
         state = dataclasses.replace(
             state, slots=slots, explore=explore_state, key=key,
-            replay=add_batch(state.replay, transition),
-            option_replay=add_where(state.option_replay, option_transition, option_ends)
-            if arch.has_options else state.option_replay,
-            step=state.step + 1)
+            replay=add_batch(state.replay, transition), option_replay=option_replay,
+            option_links=option_links, step=state.step + 1)
 
         def learn(st):
             def body(carry, k):

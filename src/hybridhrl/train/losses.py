@@ -52,3 +52,20 @@ def large_margin_loss(q, a_demo, margin: float):
     others = margin * (jnp.arange(q.shape[-1]) != a_demo[..., None])
     q_demo = jnp.take_along_axis(q, a_demo[..., None], axis=-1)[..., 0]
     return jnp.max(q + others, axis=-1) - q_demo
+
+
+def q_lambda_targets(r_t, discount_t, v_t, continues_t, lam: float):
+    """Peng's Q(lambda) targets of one run of consecutive transitions t = 0..L-1, shape (L,):
+    G_t = r_t + discount_t ((1 - lambda_t) v_t + lambda_t G_{t+1}), lambda_t = lambda while
+    transition t+1 continues the run (`continues_t` 1, else 0: the run ends or was cut), and
+    G_{L-1} = r + discount v. `v_t` is the bootstrap value at t's next state (Double DQN: the
+    target network's value of the online network's greedy action). No gradient flows."""
+    lam_t = lam * continues_t
+
+    def back(g_next, x):
+        r, d, v, lt = x
+        g = r + d * ((1.0 - lt) * v + lt * g_next)
+        return g, g
+
+    _, g = jax.lax.scan(back, v_t[-1], (r_t, discount_t, v_t, lam_t), reverse=True)
+    return jax.lax.stop_gradient(g)
