@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import pytest
 
@@ -10,6 +11,7 @@ from hybridhrl.train.losses import (
     double_q_target,
     huber_loss,
     n_step_return,
+    q_lambda_learning,
     q_lambda_targets,
 )
 
@@ -91,3 +93,20 @@ def test_q_lambda_targets_stop_at_a_cut_and_a_termination():
     # A termination at t = 1 (discount 0): nothing after it reaches t = 0.
     term = q_lambda_targets(r, jnp.array([0.9, 0.0, 0.9]), v, jnp.array([1.0, 1.0, 0.0]), 1.0)
     assert term.tolist() == pytest.approx([1 + 0.9 * 2, 2.0, 3 + 0.9 * 30])
+
+
+def test_q_lambda_learning_with_lambda_0_is_double_q_learning_per_transition():
+    k = jax.random.split(jax.random.PRNGKey(0), 5)
+    q, q_val, q_sel = (jax.random.normal(kk, (3, 4, 2)) for kk in k[:3])
+    a = jax.random.randint(k[3], (3, 4), 0, 2)
+    r = jax.random.normal(k[4], (3, 4))
+    d = jnp.full((3, 4), 0.9).at[1, 2].set(0.0)
+    valid = jnp.ones((3, 4), bool).at[2, 3].set(False)
+    one_step = double_q_learning(q, a, r, d, q_val, q_sel)
+    assert jnp.allclose(q_lambda_learning(q, a, r, d, q_val, q_sel, valid, 0.0), one_step)
+    # lambda 1 on a run of two: the first target sums both rewards, then bootstraps.
+    run = q_lambda_learning(q[:1, :2], a[:1, :2], r[:1, :2], d[:1, :2], q_val[:1, :2],
+                            q_sel[:1, :2], jnp.ones((1, 2), bool), 1.0)
+    v1 = q_val[0, 1, jnp.argmax(q_sel[0, 1])]
+    expect = r[0, 0] + 0.9 * (r[0, 1] + 0.9 * v1) - q[0, 0, a[0, 0]]
+    assert float(run[0, 0]) == pytest.approx(float(expect), rel=1e-5)

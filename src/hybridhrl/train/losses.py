@@ -69,3 +69,18 @@ def q_lambda_targets(r_t, discount_t, v_t, continues_t, lam: float):
 
     _, g = jax.lax.scan(back, v_t[-1], (r_t, discount_t, v_t, lam_t), reverse=True)
     return jax.lax.stop_gradient(g)
+
+
+def q_lambda_learning(q_tm1, a_tm1, r_t, discount_t, q_t_value, q_t_selector, valid, lam: float):
+    """TD errors (R, L) of Double Q-learning with Peng's Q(lambda) targets on R runs of L
+    consecutive transitions: Q-values (R, L, A), actions, rewards and discounts (R, L),
+    `valid` (R, L) bool (a run's valid prefix: transition t+1 continues it while valid). The
+    bootstrap value at each next state is the target network's value of the online
+    network's greedy action, as in `double_q_target`."""
+    a_star = jnp.argmax(q_t_selector, axis=-1)
+    v = jnp.take_along_axis(q_t_value, a_star[..., None], axis=-1)[..., 0]
+    continues = jnp.concatenate([valid[:, 1:], jnp.zeros_like(valid[:, :1])], axis=1)
+    g = jax.vmap(q_lambda_targets, (0, 0, 0, 0, None))(r_t, discount_t, v,
+                                                       continues.astype(v.dtype), lam)
+    q_a = jnp.take_along_axis(q_tm1, jnp.asarray(a_tm1)[..., None], axis=-1)[..., 0]
+    return g - q_a
