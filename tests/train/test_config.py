@@ -41,8 +41,6 @@ def test_bad_values_name_the_field():
         TrainConfig(option_lambda=0.9)
     with pytest.raises(ValueError, match="TrainConfig.option_lambda"):
         TrainConfig(option_lambda=1.5, option_sequence=4)
-    with pytest.raises(ValueError, match="TrainConfig.step_lambda = 0.5 needs step_sequence"):
-        TrainConfig(step_lambda=0.5)
 
 
 def test_overrides_merge_nested():

@@ -91,21 +91,6 @@ def test_option_runs_chain_each_envs_consecutive_options_and_learn():
     assert np.isfinite(np.asarray(m["loss_b"])).all() and float(m["loss_b"][0]) > 0
 
 
-@pytest.mark.parametrize("agent", ["hybrid3", "ddqn"])
-def test_lower_layers_learn_from_runs_of_steps(agent):
-    from tests.train.conftest import tiny_config
-
-    config = tiny_config(agent=agent, option_hold=2, num_seeds=1, step_sequence=4,
-                         step_lambda=0.9, option_sequence=2, option_lambda=0.5)
-    program = make_train(config)
-    s, m = program.chunk(program.init(seed_keys(4, 1)))
-    ended = np.asarray(s.replay.data.ended)[0, :int(s.replay.size[0])]
-    assert ended.dtype == bool
-    losses = [k for k in m if k.startswith("loss_")]
-    assert losses and all(np.isfinite(np.asarray(m[k])).all() for k in losses)
-    assert all(float(m[k][0]) > 0 for k in losses)
-
-
 def test_chunk_metrics_carry_each_layers_q_statistics(program):
     _, m = program.chunk(program.init(seed_keys(6, 2)))
     for layer in ("b", "t", "s"):

@@ -14,7 +14,6 @@ from hybridhrl.train.replay import (
     init_replay,
     sample,
     sample_sequences,
-    sample_strided,
 )
 
 
@@ -124,21 +123,3 @@ def test_sample_sequences_draws_runs_and_marks_their_valid_part():
         if run[0] < 100:
             assert n == min(3, (4 if run[0] <= 3 else 6) - run[0])  # cut after 3
 
-
-def test_sample_strided_follows_each_stream_until_a_cut_or_the_newest_entry():
-    # Two streams add one entry each per call: stream 0 writes 0, 1, 2, ... at even positions.
-    buf = init_replay(example(), 10)
-    for t in range(7):  # 14 entries: positions 0..3 hold the newest (t = 5, 6)
-        buf = add_batch(buf, {"obs": jnp.zeros((2, 2)),
-                              "a": jnp.array([t, 100 + t], jnp.int32)})
-    cut = buf.data["a"] == 3  # stream 0's step 3 ends its episode
-    data, valid = sample_strided(buf, jax.random.PRNGKey(0), 300, 3, 2, cut)
-    a, valid = np.asarray(data["a"]), np.asarray(valid)
-    for run, ok in zip(a, valid, strict=True):
-        n = int(ok.sum())
-        assert ok.tolist() == [True] * n + [False] * (3 - n)
-        assert np.diff(run[:n]).tolist() == [1] * (n - 1)  # one stream's consecutive steps
-        t = run[0] % 100
-        assert n == min(3, 6 - t + 1, 3 - t + 1 if run[0] <= 3 else 3)  # newest, cut
-    runs = {tuple(r[v]) for r, v in zip(a, valid, strict=True)}
-    assert runs >= {(2, 3), (4, 5, 6), (104, 105, 106)}

@@ -179,9 +179,6 @@ class TrainConfig:
       option_lambda: lambda of the behavior layer's Peng's Q(lambda) targets along a run
         (`train.losses.q_lambda_targets`; an episode's end cuts the run); 0: the paper's
         one-step option target (eq. 4). Needs option_sequence > 1.
-      step_sequence, step_lambda: the same for the lower layers (and the flat DDQN): runs of
-        L consecutive env steps of one environment from the step replay, Peng's Q(lambda)
-        targets along them; 1 and 0: the paper's one-step targets (eq. 3).
       stopping_rule: two-layer agents: under the conservative option (WAIT / FOLLOW) the
         learned throttle is capped by that option's controller, so WAIT holds at the stop line
         (DESIGN.md §3: each option has a stopping rule); the throttle layer may still brake.
@@ -241,8 +238,6 @@ class TrainConfig:
     option_hold: int = 1
     option_sequence: int = 1
     option_lambda: float = 0.0
-    step_sequence: int = 1
-    step_lambda: float = 0.0
     stopping_rule: bool = True
     ensemble_size: int = 1
     snapshot_ensemble: int = 1
@@ -268,7 +263,6 @@ class TrainConfig:
                 "batch_size": (1, 10**6), "warmup_steps": (0, 10**9),
                 "updates_per_step": (0, 1000), "target_period": (1, 10**9),
                 "option_hold": (1, 1000), "option_sequence": (1, 1024),
-                "step_sequence": (1, 1024),
                 "eval_every": (0, 10**6), "eval_cases": (1, 10**6),
                 "checkpoint_every": (0, 10**6), "ensemble_size": (1, 1024),
                 "snapshot_ensemble": (1, 64), "eval_seed": (0, SEED_MAX)}
@@ -290,16 +284,14 @@ class TrainConfig:
         _real(o, "learning_rate", self.learning_rate, 0.0, 1.0, low_open=True)
         _real(o, "gamma", self.gamma, 0.0, 1.0)
         _real(o, "huber_delta", self.huber_delta, 0.0, 1e6, low_open=True)
-        for kind in ("option", "step"):
-            _real(o, f"{kind}_lambda", getattr(self, f"{kind}_lambda"), 0.0, 1.0)
-            length, lam = getattr(self, f"{kind}_sequence"), getattr(self, f"{kind}_lambda")
-            if self.batch_size % length:
-                raise ValueError(f"{o}.{kind}_sequence = {length} must divide batch_size = "
-                                 f"{self.batch_size} (batch_size / {kind}_sequence runs per "
-                                 "update)")
-            if lam > 0 and length == 1:
-                raise ValueError(f"{o}.{kind}_lambda = {lam} needs {kind}_sequence > 1 (the "
-                                 "return runs along consecutive transitions)")
+        _real(o, "option_lambda", self.option_lambda, 0.0, 1.0)
+        if self.batch_size % self.option_sequence:
+            raise ValueError(f"{o}.option_sequence = {self.option_sequence} must divide "
+                             f"batch_size = {self.batch_size} (batch_size / option_sequence "
+                             "runs per update)")
+        if self.option_lambda > 0 and self.option_sequence == 1:
+            raise ValueError(f"{o}.option_lambda = {self.option_lambda} needs option_sequence "
+                             "> 1 (the return runs along consecutive options)")
         check_choice(o, "observation", self.observation, OBSERVATION_MODES)
         check_choice(o, "controller", self.controller, tuple(CONTROLLERS))
         _real(o, "reward_scale", self.reward_scale, 0.0, 1e6, low_open=True)

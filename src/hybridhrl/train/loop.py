@@ -18,6 +18,9 @@ Targets (per network, each with its own reward, paper eq. 3-4):
   behavior    Y^b = sum of the option's N step rewards r^b + gamma (1 - term)
                     Q^b'(s', argmax Q^b(s'))   (eq. 4: undiscounted inside the option, one
                     gamma per behavior decision; s' is the state where the option ended)
+              or, with option_sequence L > 1, Peng's Q(lambda) along runs of L consecutive
+              options of one env (the replay's `Links`): G_t = r_t + gamma (1 - term)
+              ((1 - lambda) Q^b'(s', argmax Q^b(s')) + lambda G_{t+1}), cut at episode ends
   throttle    Y^t = r^t + gamma (1 - term) Q^t'(s', b', argmax Q^t(s', b')), with b' the
                     online greedy option at s', also while an option is held (likewise
                     steering; three-layer trajectory with r^p)
@@ -61,7 +64,6 @@ from hybridhrl.train.replay import (
     init_replay,
     sample,
     sample_sequences,
-    sample_strided,
 )
 
 LAYER_KEYS = ("r_behavior", "r_throttle", "r_steering", "r_trajectory")
@@ -85,7 +87,6 @@ class Transition(eqx.Module):
     r: jnp.ndarray  # scaled scalar env reward (flat DDQN)
     next_obs: jnp.ndarray  # (..., D) observation after the step (the episode's last if it ended)
     terminated: jnp.ndarray  # float32 1 on a true termination (not on truncation)
-    ended: jnp.ndarray  # bool the episode ended here (terminated or truncated)
 
 
 class OptionTransition(eqx.Module):
@@ -195,7 +196,6 @@ def make_train(config: TrainConfig) -> TrainProgram:
     option_capacity = max(c.replay_capacity // c.option_hold, c.num_envs) if arch.has_options \
         else c.num_envs  # the flat DDQN never uses it: the smallest buffer of the right shape
     sequences = arch.has_options and c.option_sequence > 1  # runs of options (Q(lambda))
-    step_runs = c.step_sequence > 1  # runs of env steps for the lower layers (Q(lambda))
 
     def rule(th=thresholds) -> RulePolicy:
         return RulePolicy(c.scenario, th, ctrl)
@@ -204,7 +204,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
         obs = jnp.zeros((spec.obs_size,), jnp.float32)
         f, i = jnp.float32(0), jnp.int32(0)
         return Transition(obs=obs, option=i, throttle=i, steer=i, waypoint=i, r_b=f, r_t=f,
-                          r_s=f, r_p=f, r=f, next_obs=obs, terminated=f, ended=jnp.bool_(False))
+                          r_s=f, r_p=f, r=f, next_obs=obs, terminated=f)
 
     def example_option_transition() -> OptionTransition:
         obs = jnp.zeros((spec.obs_size,), jnp.float32)
@@ -286,7 +286,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
             obs=slots.obs, option=option, throttle=d.throttle, steer=d.steer,
             waypoint=d.waypoint, r_b=k * hr["behavior"], r_t=k * hr["throttle"],
             r_s=k * hr["steering"], r_p=k * r_p, r=k * r, next_obs=info.final_obs,
-            terminated=termf, ended=done)
+            terminated=termf)
         option_transition = OptionTransition(obs=b_obs, option=option, reward=k * b_acc,
                                              discount=b_disc * (1.0 - termf),
                                              next_obs=info.final_obs)
@@ -343,48 +343,31 @@ def make_train(config: TrainConfig) -> TrainProgram:
                                valid, c.option_lambda)
         return flat(q), flat(td), flat(valid).astype(jnp.float32)
 
-    def layer_td(net, tgt, now, nxt, choice, reward, disc, valid):
-        """A lower layer's Q-values and TD errors: one-step Double DQN targets (paper eq. 3),
-        or Q(lambda) along runs of steps where `valid` (R, L) is given."""
-        if valid is None:
-            q_now = jax.vmap(net)(*now)
-            return q_now, double_q_learning(q_now, choice, reward, disc, jax.vmap(tgt)(*nxt),
-                                            jax.vmap(net)(*nxt))
-        q_now = runs_of(net, *now)
-        td = q_lambda_learning(q_now, choice, reward, disc, runs_of(tgt, *nxt),
-                               runs_of(net, *nxt), valid, c.step_lambda)
-        return flat(q_now), flat(td)
-
-    def weighted_mean(x, w):
-        return x.mean() if w is None else (w * x).sum() / w.sum()
-
-    def loss_fn(nets, target, batch, option_batch):
-        """Sum of the layers' Huber TD losses, and each one by name. `batch`: Transitions
-        (B,), or with step_sequence > 1 (runs (R, L), valid (R, L)); `option_batch`:
-        OptionTransitions (B,) or runs likewise, None without options."""
-        batch, valid = batch if step_runs else (batch, None)
-        w = None if valid is None else flat(valid).astype(jnp.float32)
+    def loss_fn(nets, target, batch: Transition, option_batch):
+        """Sum of the layers' Huber TD losses, and each one by name. `option_batch`:
+        OptionTransitions (B,), or runs of them (`behavior_td`); None without options."""
         disc = c.gamma * (1.0 - batch.terminated)
         s, s2 = batch.obs, batch.next_obs
         losses, stats = {}, {}
         b = b_next = None
         if arch.has_options:
             q_b, td_b, w_b = behavior_td(nets, target, option_batch)
-            losses["loss_b"] = weighted_mean(hub(td_b), w_b)
+            losses["loss_b"] = hub(td_b).mean() if w_b is None \
+                else (w_b * hub(td_b)).sum() / w_b.sum()
             stats.update(layer_stats("loss_b", q_b, td_b))
             # The lower layers bootstrap under the option the behavior layer would pick at s'
             # (the held option instead measured worse: docs/experiments.md, The learner's
             # hypotheses, measured).
-            b_next = jax.lax.stop_gradient(jnp.argmax(
-                (jax.vmap(nets.behavior) if valid is None else
-                 partial(runs_of, nets.behavior))(s2), axis=-1))
+            b_next = jax.lax.stop_gradient(jnp.argmax(jax.vmap(nets.behavior)(s2), axis=-1))
             b = batch.option
         for layer in arch.layers:
             net, tgt = getattr(nets, layer.net), getattr(target, layer.net)
             now, nxt = ((s, b), (s2, b_next)) if layer.conditioned else ((s,), (s2,))
-            q_now, td = layer_td(net, tgt, now, nxt, layer.choice(spec, batch),
-                                 getattr(batch, layer.reward), disc, valid)
-            losses[layer.loss] = weighted_mean(hub(td), w)
+            q_now = jax.vmap(net)(*now)
+            td = double_q_learning(q_now, layer.choice(spec, batch),
+                                   getattr(batch, layer.reward), disc, jax.vmap(tgt)(*nxt),
+                                   jax.vmap(net)(*nxt))
+            losses[layer.loss] = hub(td).mean()
             stats.update(layer_stats(layer.loss, q_now, td))
         return sum(losses.values()), {**losses, **stats}
 
@@ -395,11 +378,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
 
     def update(key, state: TrainState):
         k_step, k_option = jax.random.split(key)
-        if step_runs:
-            batch = sample_strided(state.replay, k_step, c.batch_size // c.step_sequence,
-                                   c.step_sequence, c.num_envs, state.replay.data.ended)
-        else:
-            batch = sample(state.replay, k_step, c.batch_size)
+        batch = sample(state.replay, k_step, c.batch_size)
         if sequences:
             option_batch = sample_sequences(state.option_replay, state.option_links, k_option,
                                             c.batch_size // c.option_sequence, c.option_sequence)

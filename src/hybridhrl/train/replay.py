@@ -128,21 +128,3 @@ def sample_sequences(buf: Replay, links: Links, key, num: int, length: int):
     idx, valid = jnp.stack(cols, axis=1), jnp.stack(valid, axis=1)
     return jax.tree_util.tree_map(lambda d: d[idx], buf.data), valid
 
-
-def sample_strided(buf: Replay, key, num: int, length: int, stride: int, cut):
-    """`num` runs of up to `length` entries `stride` apart, each starting at an entry drawn as
-    `sample` draws: the consecutive steps of one stream when B streams add one entry each per
-    `add_batch` (stride B). Entry k of a run is valid while it was written after the start
-    and no earlier entry of the run has `cut` ((capacity,) bool, e.g. an episode's last
-    step); invalid entries repeat the last valid one. Returns (data (num, length, ...),
-    valid (num, length) bool)."""
-    cap = buf.capacity
-    idx = jax.random.randint(key, (num,), 0, jnp.maximum(buf.size, 1))
-    age = (buf.ptr - 1 - idx) % cap  # 0: the newest entry
-    cols, valid = [idx], [jnp.ones((num,), bool)]
-    for k in range(1, length):
-        ok = valid[-1] & ~cut[cols[-1]] & (age >= k * stride)
-        cols.append(jnp.where(ok, (idx + k * stride) % cap, cols[-1]))
-        valid.append(ok)
-    idx, valid = jnp.stack(cols, axis=1), jnp.stack(valid, axis=1)
-    return jax.tree_util.tree_map(lambda d: d[idx], buf.data), valid
