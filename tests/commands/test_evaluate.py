@@ -37,6 +37,8 @@ MISTAKES = [
     (["--policy", "{ckpts}/state.ckpt"], "training state"),
     (["--policy", "{ckpts}/gs.ckpt", "--scenario", "left-turn"], "trained on 'go_straight'"),
     (["--no-paper=yes"], "ignored explicit argument"),
+    (["--layers", "both"], "layers"),
+    (["--scenario", "left-turn", "--layers", "action"], "has no behavior layer over action"),
 ]
 
 

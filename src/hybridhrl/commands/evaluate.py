@@ -2,6 +2,7 @@
 
     hybridhrl evaluate --scenario left-turn --policy rule [--episodes N] [--seed S] [--out FILE]
     hybridhrl evaluate --policy RUN_DIR/policy.ckpt [--train-seed I | --ensemble]
+    hybridhrl evaluate --policy RUN_DIR --layers behavior|action   # one layer + the rule's
     hybridhrl evaluate --backend sumo --scenario left-turn --policy rule [--sumo-model idm]
 
 The test cases come from the fixed evaluation seed (`hybridhrl.evaluate.seeds.EVAL_SEED`,
@@ -28,6 +29,7 @@ from hybridhrl.commands import (
 CHUNK = 100  # episodes per compiled call (drives the progress bar)
 BACKENDS = ("jax", "sumo")
 SUMO_MODELS = ("krauss", "idm")
+LAYERS = ("behavior", "action")  # agents.layers.KEEP (no JAX import for --help)
 
 
 def add_arguments(parser):
@@ -46,6 +48,11 @@ def add_arguments(parser):
     parser.add_argument("--train-seed", type=int_in(0), default=None, metavar="I",
                         help="a checkpoint: evaluate its training seed I (default: 0; "
                         "`hybridhrl train --seeds N` stores seeds 0 to N-1)")
+    parser.add_argument("--layers", type=choice_type(LAYERS, "layers"), default=None,
+                        help="a HybridHRL checkpoint: evaluate one of its layers paired with "
+                        "the rule's other one: behavior (its options, driven by the options' "
+                        "own controllers) or action (the rule's options, driven by its action "
+                        "layers); default: the whole agent")
     parser.add_argument("--no-paper", action="store_true",
                         help="do not print the paper's rows beside ours")
     parser.add_argument("--backend", type=choice_type(BACKENDS, "backend"), default="jax",
@@ -66,6 +73,18 @@ def check_backend(args) -> None:
 
     if not available():
         raise UserError(f"--backend sumo needs SUMO, which is not installed: {INSTALL_HINT}")
+
+
+def pair_layers(policy, layers: str, given: str):
+    """`policy`'s layer `layers` paired with the rule's other (`agents.layers`); UserError for
+    a policy without a behavior layer over action layers."""
+    from hybridhrl.agents.layers import pair_with_rule
+
+    try:
+        return pair_with_rule(policy, layers)
+    except ValueError as err:
+        raise UserError(f"--layers {layers}: --policy {given} has no behavior layer over "
+                        "action layers (a hybrid2 or hybrid3 checkpoint has)") from err
 
 
 def _run_one(args, scenario, policy, label, episodes, seed, bar):
@@ -92,6 +111,8 @@ def run(args) -> int:
     scenarios = policy_scenarios(args.policy, args.scenario)  # a checkpoint knows its scenario
     policies = {s: check_policy(args.policy, s, ensemble=args.ensemble,
                                 train_seed=args.train_seed) for s in scenarios}
+    if args.layers is not None:
+        policies = {s: pair_layers(p, args.layers, args.policy) for s, p in policies.items()}
     if args.backend == "sumo" and any(getattr(p, "samples_world", False)
                                       for p in policies.values()):
         raise UserError(f"--policy {args.policy} samples futures of the JAX world, which "
@@ -109,6 +130,8 @@ def run(args) -> int:
         label = f"{args.policy} (ensemble)"
     elif args.train_seed is not None:
         label = f"{args.policy} (seed {args.train_seed})"
+    if args.layers is not None:
+        label = f"{label} [{args.layers} layer + rule]"
     docs = []
     for scenario in scenarios:
         where = "" if args.backend == "jax" else f" in SUMO ({args.sumo_model or 'krauss'})"
