@@ -2,11 +2,11 @@
 
 A `TrainConfig` fixes everything that shapes the compiled training program (static: sizes,
 bins, steps) plus the numeric knobs. Presets are JSON files named after the preset (`smoke`,
-`quick`, `paper`, `paper-conflict`, `paper-ensemble`, `paper-comfort`) holding a partial
-config (nested dicts); `load_preset(name, **overrides)` fills the rest from the defaults
-below. Per-scenario overrides live under the key
-`"per_scenario": {"left_turn": {...}, "go_straight": {...}}`; a preset may start from another
-one, named in `"base"`.
+`quick`, `paper`, `paper-conflict`, `paper-ensemble`, `paper-comfort`, `paper-lambda`)
+holding a partial config (nested dicts); `load_preset(name, **overrides)` fills the rest
+from the defaults below. Per-scenario overrides live under the key `"per_scenario":
+{"left_turn": {...}, "go_straight": {...}}`; a preset may start from another one, named in
+`"base"`.
 """
 
 from __future__ import annotations
