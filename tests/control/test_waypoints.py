@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -55,3 +56,30 @@ def test_waypoint_action_is_bounded_and_vmappable():
     acts = jax.jit(jax.vmap(act))(jnp.array([0, 1]))
     assert acts.shape == (2, num_waypoints(grid), 2)
     assert bool(jnp.all(jnp.abs(acts) <= 1.0))
+
+
+@pytest.mark.parametrize("scenario", ["go_straight", "left_turn"])
+@pytest.mark.parametrize("speed", [0.0, 3.0, 9.0])
+def test_controller_lookahead_makes_the_own_waypoint_the_options_command(scenario, speed):
+    """With lookahead_mode 'controller' the grid's (offset 0, factor 1) waypoint, tracked by
+    the PID layer, is exactly the option's own controller's command, at any speed."""
+    _, params, state = base(scenario)
+    if scenario == "go_straight":
+        state = with_task(no_cars(with_ego(state, 1.75, -40.0, jnp.pi / 2, speed)), 0, -1)
+    else:
+        state = eqx.tree_at(lambda s: s.ego.speed, state, jnp.float32(speed))
+    grid = WaypointGrid(lookahead_mode="controller")
+    own = grid.lateral_offsets.index(0.0) * len(grid.speed_levels) + grid.speed_levels.index(1.0)
+    for option in (options.CONSERVATIVE, options.PROACTIVE):
+        cands = waypoint_targets(scenario, option, state, params, grid)
+        got = waypoint_action(state, params, cands[own])
+        expect = options.option_action(scenario, option, state, params)
+        np.testing.assert_allclose(np.asarray(got), np.asarray(expect), atol=1e-6)
+        np.testing.assert_allclose(np.asarray(rule_waypoint(scenario, option, state, params,
+                                                            grid)), np.asarray(cands[own]),
+                                   atol=1e-6)
+    fixed = waypoint_targets(scenario, options.CONSERVATIVE, state, params, WaypointGrid())
+    assert not np.allclose(np.asarray(fixed), np.asarray(
+        waypoint_targets(scenario, options.CONSERVATIVE, state, params, grid)))
+    with pytest.raises(ValueError, match="lookahead_mode"):
+        WaypointGrid(lookahead_mode="far")

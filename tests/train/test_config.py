@@ -41,6 +41,8 @@ def test_bad_values_name_the_field():
         TrainConfig(option_lambda=0.9)
     with pytest.raises(ValueError, match="TrainConfig.option_lambda"):
         TrainConfig(option_lambda=1.5, option_sequence=4)
+    with pytest.raises(ValueError, match="NetworkConfig.lookahead_mode"):
+        TrainConfig(network={"lookahead_mode": "far"})
 
 
 def test_overrides_merge_nested():

@@ -58,7 +58,8 @@ def spec_from_config(config: dict) -> AgentSpec:
         throttle_bins=int(net["throttle_bins"]),
         steer_bins=int(net["steer_bins"]),
         grid=WaypointGrid(lateral_offsets=tuple(net["lateral_offsets"]),
-                          speed_levels=tuple(net["speed_levels"]), lookahead=net["lookahead"]),
+                          speed_levels=tuple(net["speed_levels"]), lookahead=net["lookahead"],
+                          lookahead_mode=net.get("lookahead_mode", "fixed")),  # older: fixed
         option_hold=int(config["option_hold"]),
         stopping_rule=bool(config["stopping_rule"]),
         controller=str(config.get("controller", "paper")),  # older runs: the paper's

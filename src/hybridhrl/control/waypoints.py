@@ -1,6 +1,8 @@
 """The three-layer agent's trajectory layer: a discrete grid of waypoints per option.
 
-A candidate waypoint is the option's reference-path point `lookahead` metres ahead, shifted
+A candidate waypoint is the option's reference-path point a look-ahead distance ahead (fixed
+`lookahead` metres, or with `lookahead_mode` 'controller' the options' controllers' own,
+`control.pid.lookahead_distance`: growing with speed), shifted
 sideways by a lateral offset (positive = left of the path), with a target speed that is the
 option's own speed profile times a factor (or an absolute speed, see `WaypointGrid`). The PID
 layer (`control.pid.track_waypoint`) turns a waypoint into throttle/brake and steering.
@@ -14,9 +16,10 @@ import dataclasses
 import jax.numpy as jnp
 
 from hybridhrl.control import options
-from hybridhrl.control.pid import ControllerParams, track_waypoint
+from hybridhrl.control.pid import ControllerParams, lookahead_distance, track_waypoint
 
 SPEED_SCALE = 1.0  # [m/s] per metre when comparing waypoints (speed vs position distance)
+LOOKAHEAD_MODES = ("fixed", "controller")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,16 +30,25 @@ class WaypointGrid:
       lateral_offsets: offsets from the reference path [m], positive to the left.
       speed_levels: speed factors of the option's profile (relative_speed=True), or absolute
         target speeds [m/s] (relative_speed=False).
-      lookahead: distance of the waypoints along the reference path [m].
+      lookahead: distance of the waypoints along the reference path [m] ('fixed' mode).
       relative_speed: how `speed_levels` is read.
+      lookahead_mode: 'fixed' (`lookahead`) or 'controller': the look-ahead the options'
+        controllers steer by (`lookahead_distance`: 2 m + 0.25 s x speed by default), so
+        that the grid's (offset 0, factor 1) waypoint is the option's own command
+        (`options.option_action`). At a crawl a fixed 8 m look-ahead steers too gently to
+        pull out from behind a standing car and the car stalls there (docs/experiments.md).
     """
 
     lateral_offsets: tuple = (-1.0, -0.5, 0.0, 0.5, 1.0)
     speed_levels: tuple = (0.0, 0.5, 1.0, 1.25)
     lookahead: float = 5.0
     relative_speed: bool = True
+    lookahead_mode: str = "fixed"
 
     def __post_init__(self):
+        if self.lookahead_mode not in LOOKAHEAD_MODES:
+            raise ValueError(f"WaypointGrid.lookahead_mode = {self.lookahead_mode!r} must be "
+                             f"one of {list(LOOKAHEAD_MODES)}")
         if not self.lateral_offsets or not self.speed_levels:
             raise ValueError("WaypointGrid.lateral_offsets and speed_levels must be non-empty")
         if min(self.speed_levels) < 0.0:
@@ -45,6 +57,13 @@ class WaypointGrid:
             raise ValueError(f"WaypointGrid.lookahead = {self.lookahead!r} must be > 0")
         object.__setattr__(self, "lateral_offsets", tuple(float(v) for v in self.lateral_offsets))
         object.__setattr__(self, "speed_levels", tuple(float(v) for v in self.speed_levels))
+
+
+def grid_lookahead(grid: WaypointGrid, env_state, ctrl: ControllerParams | None = None):
+    """The look-ahead distance [m] of the grid's waypoints at the present state."""
+    if grid.lookahead_mode == "fixed":
+        return grid.lookahead
+    return lookahead_distance(env_state.ego, ControllerParams() if ctrl is None else ctrl)
 
 
 def num_waypoints(grid: WaypointGrid) -> int:
@@ -56,7 +75,7 @@ def waypoint_targets(scenario_name: str, option, env_state, env_params, grid: Wa
                      ctrl: ControllerParams | None = None):
     """Candidate waypoints (K, 3) = (x [m], y [m], target speed [m/s]) of `option`."""
     x, y, h = options.reference_path_point(scenario_name, option, env_state, env_params,
-                                           grid.lookahead, ctrl)
+                                           grid_lookahead(grid, env_state, ctrl), ctrl)
     v_ref = options.option_target_speed(scenario_name, option, env_state, env_params, ctrl)
     off = jnp.asarray(grid.lateral_offsets, jnp.float32)
     lev = jnp.asarray(grid.speed_levels, jnp.float32)
@@ -87,5 +106,6 @@ def nearest_waypoint(candidates, waypoint):
 def rule_waypoint(scenario_name: str, option, env_state, env_params, grid: WaypointGrid,
                   ctrl: ControllerParams | None = None):
     """The option's own waypoint (offset 0, its profile speed) at the grid's look-ahead (3,)."""
-    return options.option_waypoint(scenario_name, option, env_state, env_params, grid.lookahead,
+    return options.option_waypoint(scenario_name, option, env_state, env_params,
+                                   grid_lookahead(grid, env_state, ctrl),
                                    ctrl)

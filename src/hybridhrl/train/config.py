@@ -27,6 +27,7 @@ from hybridhrl.agents.names import (
     PEER_AGENTS,
 )
 from hybridhrl.control.pid import CONTROLLERS
+from hybridhrl.control.waypoints import LOOKAHEAD_MODES
 from hybridhrl.env.params import OBSERVATION_MODES, default_params, param_names
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 from hybridhrl.train.names import EXPLORATION_READINGS, PRESETS
@@ -84,7 +85,9 @@ class NetworkConfig:
       steer_bins: number of steering values, evenly spaced in [-1, 1].
       lateral_offsets: three-layer waypoint offsets from the option's reference path [m].
       speed_levels: three-layer waypoint speeds as factors of the option's speed profile.
-      lookahead: three-layer waypoint distance along the reference path [m].
+      lookahead: three-layer waypoint distance along the reference path [m] ('fixed').
+      lookahead_mode: 'fixed' (`lookahead`) or 'controller': the options' controllers' own
+        speed-dependent look-ahead (`control.waypoints.WaypointGrid`).
     """
 
     hidden: tuple = (128, 128)
@@ -93,9 +96,11 @@ class NetworkConfig:
     lateral_offsets: tuple = (-1.0, -0.5, 0.0, 0.5, 1.0)
     speed_levels: tuple = (0.0, 0.5, 1.0, 1.25)
     lookahead: float = 8.0
+    lookahead_mode: str = "fixed"
 
     def __post_init__(self):
         o = "NetworkConfig"
+        check_choice(o, "lookahead_mode", self.lookahead_mode, LOOKAHEAD_MODES)
         object.__setattr__(self, "hidden", _numbers(o, "hidden", self.hidden, 1, 65536,
                                                     integer=True, max_len=16))
         object.__setattr__(self, "lateral_offsets",
