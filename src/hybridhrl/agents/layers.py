@@ -19,11 +19,12 @@ import equinox as eqx
 
 from hybridhrl.agents.base import make_output
 from hybridhrl.agents.learned import LearnedPolicy, architecture
+from hybridhrl.agents.names import PAIRED_LAYERS
 from hybridhrl.agents.rule import RulePolicy, tuned_thresholds
 from hybridhrl.agents.spec import greedy_option, hold_option
 from hybridhrl.control.options import option_action
 
-KEEP = ("behavior", "action")
+KEEP = PAIRED_LAYERS
 
 
 def check_pairable(policy, keep: str) -> None:
@@ -61,8 +62,7 @@ class LayerPair(eqx.Module):
 
     def act(self, key, policy_state, obs, env_state, env_params):
         held, left, rule_state = policy_state
-        learned, spec = self.learned, self.learned.spec
-        ctrl = spec.ctrl if learned.ctrl is None else learned.ctrl
+        learned, spec, ctrl = self.learned, self.learned.spec, self.learned.controllers
         if self.keep == "behavior":
             option, left, _ = hold_option(spec, held, left, greedy_option(learned.nets, obs))
             action = option_action(spec.scenario, option, env_state, env_params, ctrl)
@@ -79,8 +79,6 @@ def pair_with_rule(policy: LearnedPolicy, keep: str) -> LayerPair:
     """`policy`'s layer `keep` paired with the rule (its tuned thresholds, driving with the
     agent's controllers); ValueError as `check_pairable`."""
     check_pairable(policy, keep)
-    spec = policy.spec
-    ctrl = spec.ctrl if policy.ctrl is None else policy.ctrl
-    return LayerPair(learned=policy, rule=RulePolicy(spec.scenario,
-                                                     tuned_thresholds(spec.scenario), ctrl),
-                     keep=keep)
+    scenario = policy.spec.scenario
+    return LayerPair(learned=policy, rule=RulePolicy(scenario, tuned_thresholds(scenario),
+                                                     policy.controllers), keep=keep)

@@ -79,6 +79,11 @@ class LearnedPolicy(eqx.Module):
     # the env with it.
     observation: str = eqx.field(static=True, default="paper")
 
+    @property
+    def controllers(self) -> ControllerParams:
+        """The controllers it drives with: `ctrl`, or the spec's setting."""
+        return self.spec.ctrl if self.ctrl is None else self.ctrl
+
     def init(self, key, obs, env_state, env_params):
         del key, obs, env_state, env_params
         return (i32(0), i32(0))  # (held option, steps left)
@@ -93,6 +98,5 @@ class LearnedPolicy(eqx.Module):
         else:
             option = i32(NO_OPTION)
         d = arch.greedy(self.spec, self.nets, obs, option)
-        ctrl = self.spec.ctrl if self.ctrl is None else self.ctrl
-        action = arch.action(self.spec, d, env_state, env_params, ctrl)
+        action = arch.action(self.spec, d, env_state, env_params, self.controllers)
         return make_output(action, option, arch.output_waypoint(d)), (held, left)

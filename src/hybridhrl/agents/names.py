@@ -9,3 +9,5 @@ AGENTS = tuple(AGENT_ARCHITECTURE)
 HEURISTIC_AGENTS = ("hybrid2", "hybrid3")  # trained with the adjusted heuristic exploration
 # The peer learners (rejax on the behavior level, `train.peer`): not TrainConfig agents.
 PEER_AGENTS = ("ppo", "pqn")
+# The layer of a trained hierarchical agent kept when paired with the rule (`agents.layers`).
+PAIRED_LAYERS = ("behavior", "action")

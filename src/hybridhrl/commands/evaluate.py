@@ -14,6 +14,7 @@ and adds `backend`, `sumo_model` and SUMO's own counts (`sumo`) to the JSON.
 
 from __future__ import annotations
 
+from hybridhrl.agents.names import PAIRED_LAYERS
 from hybridhrl.commands import (
     UserError,
     add_cases_arguments,
@@ -29,7 +30,6 @@ from hybridhrl.commands import (
 CHUNK = 100  # episodes per compiled call (drives the progress bar)
 BACKENDS = ("jax", "sumo")
 SUMO_MODELS = ("krauss", "idm")
-LAYERS = ("behavior", "action")  # agents.layers.KEEP (no JAX import for --help)
 
 
 def add_arguments(parser):
@@ -48,7 +48,7 @@ def add_arguments(parser):
     parser.add_argument("--train-seed", type=int_in(0), default=None, metavar="I",
                         help="a checkpoint: evaluate its training seed I (default: 0; "
                         "`hybridhrl train --seeds N` stores seeds 0 to N-1)")
-    parser.add_argument("--layers", type=choice_type(LAYERS, "layers"), default=None,
+    parser.add_argument("--layers", type=choice_type(PAIRED_LAYERS, "layers"), default=None,
                         help="a HybridHRL checkpoint: evaluate one of its layers paired with "
                         "the rule's other one: behavior (its options, driven by the options' "
                         "own controllers) or action (the rule's options, driven by its action "
