@@ -18,8 +18,14 @@ settings.register_profile(
 )
 settings.load_profile("hybridhrl")
 
-# Shared scripted scenes (tests/scenes.py) import as `scenes` from every test folder.
+# Shared helpers (tests/scenes.py, tests/optimized.py) import by name from every test folder.
 sys.path.insert(0, os.path.dirname(__file__))
+
+from optimized import use_test_compiler_flags  # noqa: E402
+
+# Before anything compiles: the session compiles at XLA optimisation level 0, the pins at the
+# users' flags (tests/optimized.py says why).
+use_test_compiler_flags()
 
 
 @pytest.fixture(scope="session")

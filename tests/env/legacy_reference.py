@@ -4,14 +4,17 @@
 (commit f88561f, the world with instant, oracle-like background drivers). The `LEGACY_WORLD`
 setting of `hybridhrl.env.params` must reproduce it bit for bit; `test_legacy_world.py` checks.
 
-    PYTHONPATH=src python tests/env/legacy_reference.py   # (re)writes the file
+    PYTHONPATH=src python tests/env/legacy_reference.py          # (re)writes the file
+    PYTHONPATH=src python tests/env/legacy_reference.py --json   # prints the trajectories
 
 Run on today's code it writes the same file again, as long as the legacy setting holds.
 """
 
 from __future__ import annotations
 
+import json
 import pathlib
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -88,7 +91,9 @@ def all_trajectories():
     return out
 
 
-if __name__ == "__main__":
+if __name__ == "__main__" and sys.argv[1:] == ["--json"]:
+    print(json.dumps({k: v.tolist() for k, v in all_trajectories().items()}))
+elif __name__ == "__main__":
     PATH.parent.mkdir(parents=True, exist_ok=True)
     data = all_trajectories()
     np.savez_compressed(PATH, **data)

@@ -1,6 +1,9 @@
-"""LEGACY_WORLD reproduces the world before human-like drivers bit for bit."""
+"""LEGACY_WORLD reproduces the world before human-like drivers bit for bit (at the users'
+compiler flags, in a subprocess: tests/optimized.py)."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import legacy_reference as ref
 import numpy as np
@@ -15,14 +18,20 @@ def stored():
         return {k: data[k] for k in data.files}
 
 
+@pytest.fixture(scope="module")
+def computed():
+    from optimized import at_users_flags
+
+    return at_users_flags(Path(ref.__file__))
+
+
 @pytest.mark.parametrize("scenario", ref.SCENARIOS)
-def test_legacy_world_reproduces_the_stored_trajectories(stored, scenario):
-    params = ref.legacy_params(scenario)
-    for seed in ref.SEEDS:
-        got = ref.trajectories(scenario, seed, params)
-        for name, arr in got.items():
-            np.testing.assert_array_equal(arr, stored[f"{scenario}/{seed}/{name}"],
-                                          err_msg=f"{scenario} seed {seed} {name}")
+def test_legacy_world_reproduces_the_stored_trajectories(stored, computed, scenario):
+    names = sorted(k for k in stored if k.startswith(f"{scenario}/"))
+    assert names == sorted(k for k in computed if k.startswith(f"{scenario}/"))
+    for name in names:
+        got = np.asarray(computed[name], dtype=stored[name].dtype)
+        np.testing.assert_array_equal(got, stored[name], err_msg=name)
 
 
 def test_the_default_world_is_not_the_legacy_one(stored):

@@ -266,11 +266,12 @@ def _outputs(out):
 @pytest.mark.slow
 def test_a_kill_before_or_after_any_file_write_resumes_to_the_same_result(tmp_path, tiny,
                                                                          monkeypatch):
-    """The run of the issue's report: validation every chunk, two kept snapshots per seed,
-    checkpoints every 3 chunks. Killed at every file write (just before its rename, or just
-    after) and resumed, it ends exactly as the uninterrupted run."""
-    c = tiny.replace(total_steps=6 * tiny.chunk_steps, eval_every=1, eval_cases=4,
-                     select_best=True, snapshot_ensemble=2, checkpoint_every=3)
+    """The run of the issue's report, shortened: validation every chunk, two kept snapshots
+    per seed, checkpoints every 2 chunks (one resumable checkpoint mid-run). Killed at every
+    file write (just before its rename, or just after) and resumed, it ends exactly as the
+    uninterrupted run."""
+    c = tiny.replace(total_steps=4 * tiny.chunk_steps, eval_every=1, eval_cases=4,
+                     select_best=True, snapshot_ensemble=2, checkpoint_every=2)
     program = make_train(c)
     kw = dict(seed=9, progress=False, test_cases=4, log=quiet, program=program)
     real_replace = os.replace
@@ -283,6 +284,7 @@ def test_a_kill_before_or_after_any_file_write_resumes_to_the_same_result(tmp_pa
     monkeypatch.setattr(os, "replace", counting)
     run_training(c, tmp_path / "ref", **kw)
     reference = _outputs(tmp_path / "ref")
+    assert writes.count("state.ckpt") >= 2  # a checkpoint mid-run, then the last
     assert {"state.ckpt", "best.ckpt", "curves.csv", "policy.ckpt", "summary.json"} <= set(writes)
     for kill_at in range(len(writes)):
         for after in (False, True):

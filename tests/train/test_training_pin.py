@@ -1,16 +1,19 @@
 """Speed work changes no result: a fixed-seed `smoke` training (2-layer left turn, one seed, two
 chunks, options held for 3 steps as the other presets hold them for 5) gives, bit for bit,
 the chunk metrics and the network bytes pinned in tests/train/data/smoke_training.json (the
-training guard of issue 17, beside the rule's 500-case pin). A change to the world, the
-agents or the loop's results regenerates the file on purpose, with the reason in its commit:
+training guard of issue 17, beside the rule's 500-case pin), at the users' compiler flags in
+a subprocess (tests/optimized.py). A change to the world, the agents or the loop's results
+regenerates the file on purpose, with the reason in its commit:
 
-    python tests/train/test_training_pin.py      # rewrites the pinned file
+    python tests/train/test_training_pin.py          # rewrites the pinned file
+    python tests/train/test_training_pin.py --json   # prints the run's fingerprint
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import sys
 from pathlib import Path
 
 import equinox as eqx
@@ -42,8 +45,10 @@ def fingerprint() -> dict:
 
 
 def test_smoke_training_gives_the_pinned_metrics_and_networks():
+    from optimized import at_users_flags
+
     want = json.loads(PIN.read_text())
-    got = fingerprint()
+    got = at_users_flags(Path(__file__))
     assert got["steps"] == want["steps"] and got["updates"] == want["updates"]
     for i, (g, w) in enumerate(zip(got["chunks"], want["chunks"], strict=True)):
         # Metrics added after the pin was written (diagnostics) are not results: the pinned
@@ -53,6 +58,8 @@ def test_smoke_training_gives_the_pinned_metrics_and_networks():
     assert got["nets_sha256"] == want["nets_sha256"]
 
 
-if __name__ == "__main__":
+if __name__ == "__main__" and sys.argv[1:] == ["--json"]:
+    print(json.dumps(fingerprint()))
+elif __name__ == "__main__":
     PIN.write_text(json.dumps(fingerprint(), indent=1) + "\n")
     print(f"wrote {PIN}")
