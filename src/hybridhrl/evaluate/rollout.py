@@ -1,8 +1,8 @@
 """Batched evaluation rollouts of any `Policy` (learned or rule) over fixed test cases.
 
 No auto-reset: every episode runs `max_steps` steps under `lax.scan`, and once it ends (a
-terminal event or truncation) its state and its record are frozen by a done mask. Episodes are
-vmapped; one compiled call evaluates the whole batch.
+terminal event or truncation) its state and its record are frozen by a done mask. The scan
+runs over the vmapped step of all episodes; one compiled call evaluates the whole batch.
 
 After the scan, the same compiled program filters the ego's per-step signals and records
 each episode's comfort extremes (`hybridhrl.evaluate.comfort`, nuPlan's `ego_is_comfortable`)
@@ -147,16 +147,21 @@ def with_comfort(rec: EpisodeRecord, samples, alive, dt) -> EpisodeRecord:
     return dataclasses.replace(rec, **ext._asdict())
 
 
-def _episode(env, policy, params, num_steps: int, trajectory: bool, key, probe=None):
-    """(EpisodeRecord, Trajectory or None, (per-step probe output, alive (T,)) or None) of
-    one episode; `probe(state, output, new_state, info)` -> pytree, recorded at every step
-    (`alive`: the episode had not ended before the step; later outputs mean nothing)."""
-    k_reset, k_init, k_run = case_split(key)
-    obs, state = env.reset(k_reset, params)
-    pstate = policy.init(k_init, obs, state, params)
-    rec = start_record(state.task)
+def _episodes(env, policy, params, num_steps: int, trajectory: bool, keys, probe=None):
+    """(EpisodeRecord (E,), Trajectory (E, T) or None, (per-step probe output (E, T, ...),
+    alive (E, T)) or None) of one episode per key (E, 2); `probe(state, output, new_state,
+    info)` -> pytree, recorded at every step (`alive`: the episode had not ended before the
+    step; later outputs mean nothing).
 
-    def body(carry, t):
+    The scan runs over a vmapped step (rather than a vmap over each episode's scan): the same
+    numbers, and the step is traced once, not re-traced by the scan's batching rule (about
+    half the tracing time of a rollout)."""
+    k_reset, k_init, k_run = jnp.moveaxis(jax.vmap(case_split)(keys), 1, 0)
+    obs, state = jax.vmap(env.reset, in_axes=(0, None))(k_reset, params)
+    pstate = jax.vmap(policy.init, in_axes=(0, 0, 0, None))(k_init, obs, state, params)
+    rec = jax.vmap(start_record)(state.task)
+
+    def step(carry, t, k_run):
         obs, state, pstate, rec, done = carry
         k_act, k_step = step_keys(k_run, t)
         out, pstate_new = policy_step(policy, t, k_act, pstate, obs, state, params)
@@ -176,22 +181,26 @@ def _episode(env, policy, params, num_steps: int, trajectory: bool, key, probe=N
         comfort = (comfort_sample(carry_out[1].ego), ~done)  # (3,), alive
         return carry_out, (trace, probed, comfort)
 
-    carry = (obs, state, pstate, rec, jnp.array(False))
-    (_, _, _, rec, _), (trace, probed, (samples, alive)) = jax.lax.scan(
-        body, carry, jnp.arange(num_steps))
-    return with_comfort(rec, samples, alive, params.dt), trace, probed
+    def body(carry, t):
+        return jax.vmap(step, in_axes=(0, None, 0))(carry, t, k_run)
+
+    carry = (obs, state, pstate, rec, jnp.zeros(keys.shape[0], bool))
+    (_, _, _, rec, _), per_step = jax.lax.scan(body, carry, jnp.arange(num_steps))
+    trace, probed, (samples, alive) = jax.tree_util.tree_map(
+        lambda a: jnp.swapaxes(a, 0, 1), per_step)  # (T, E, ...) -> (E, T, ...)
+    rec = jax.vmap(with_comfort, in_axes=(0, 0, 0, None))(rec, samples, alive, params.dt)
+    return rec, trace, probed
 
 
 def episode_batch(env, policy, params, keys, num_steps: int) -> EpisodeRecord:
     """The records (E,) of one greedy episode per key (E, 2) of at most `num_steps` steps;
     pure (jit and vmap it as needed: training's validation vmaps it over seeds)."""
-    return jax.vmap(lambda k: _episode(env, policy, params, num_steps, False, k)[0])(keys)
+    return _episodes(env, policy, params, num_steps, False, keys)[0]
 
 
 @eqx.filter_jit
 def _rollout_jit(env, policy, params, keys, num_steps, trajectory, probe=None):
-    run = lambda k: _episode(env, policy, params, num_steps, trajectory, k, probe)  # noqa: E731
-    return jax.vmap(run)(keys)
+    return _episodes(env, policy, params, num_steps, trajectory, keys, probe)
 
 
 def as_dynamic(tree):
