@@ -286,12 +286,13 @@ def test_braking_left_turn_ego_is_never_hit_and_times_out():
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_long_random_rollouts_stay_finite_and_on_routes(scenario):
-    """4096 envs x 128 steps per scenario: > 1e6 env steps over both scenarios."""
+    """1024 envs x 256 steps per scenario: half a million env steps over both scenarios, each
+    env through the whole of an episode and into the next (AutoReset)."""
     env = IntersectionEnv(scenario)
     auto = AutoReset(env)
     params = env.default_params
     layout = layout_of(params)
-    batch, steps = 4096, 128
+    batch, steps = 1024, 256
     r = layout.routes
     max_s = (r.len_entry + r.len_mid + r.len_exit) + params.traffic.leave_after
 

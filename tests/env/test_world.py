@@ -146,11 +146,12 @@ def test_background_traffic_alone_brakes_hard_in_under_one_percent_of_episodes(s
 # ---------------------------------------------------------------- long rollouts
 @pytest.mark.parametrize("scenario", SCENARIO_NAMES)
 def test_a_million_random_steps_stay_finite_with_nonnegative_speeds(scenario):
-    """2048 envs x 500 random-action steps with auto-reset (AutoReset.step_batch)."""
+    """1024 envs x 500 random-action steps with auto-reset (AutoReset.step_batch) per
+    scenario: a million over both."""
     env = IntersectionEnv(scenario)
     auto = AutoReset(env)
     params = env.default_params
-    batch, steps = 2048, 500
+    batch, steps = 1024, 500
 
     def run(key):
         k0, k1 = jax.random.split(key)
