@@ -16,6 +16,8 @@ from hybridhrl.evaluate.rollout import TIMEOUT, case_keys, rollout
 from hybridhrl.evaluate.seeds import EVAL_SEED, RESERVED_SEEDS, TRAIN_SEED_OFFSET, train_seed
 
 STEPS = 60
+# Every rollout of this file is one of two compiled programs: 6 episodes, or a trajectory in
+# chunks of 4 (the first keys of a seed do not depend on how many are drawn).
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +66,7 @@ def test_first_keys_do_not_depend_on_the_count():
 
 def test_sums_match_a_python_step_loop(setup):
     env, params, policy = setup
-    keys = case_keys(EVAL_SEED, 2)
+    keys = case_keys(EVAL_SEED, 6)
     rec, _ = rollout(env, policy, params, keys)
     k_reset, k_init, k_run = jax.random.split(keys[1], 3)
     obs, state = env.reset(k_reset, params)
@@ -97,7 +99,7 @@ def test_comfort_counts_only_the_alive_steps(setup):
     (the yaw rate from the trajectory's heading), not of the frozen steps after."""
     env, params, policy = setup
     params = default_params("left_turn", max_steps=STEPS, stuck_limit=1.5)  # stuck early
-    rec, tr = rollout(env, policy, params, case_keys(EVAL_SEED, 3), trajectory=True)
+    rec, tr = rollout(env, policy, params, case_keys(EVAL_SEED, 6), trajectory=True, chunk=4)
     steps = np.asarray(rec.steps)
     assert np.any(steps < STEPS)
     heading = np.asarray(tr.heading)
