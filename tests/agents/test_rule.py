@@ -127,7 +127,7 @@ def test_rule_policy_jits_and_vmaps_over_scenes():
         params = default_params(scenario)
         policy = RulePolicy(scenario, RuleThresholds())
         keys = jax.random.split(jax.random.PRNGKey(3), 4)
-        obs, states = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+        obs, states = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
 
         def act(k, o, s, policy=policy, params=params):
             ps = policy.init(k, o, s, params)

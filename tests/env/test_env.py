@@ -392,8 +392,8 @@ def test_conflict_observation_appends_clipped_gaps_and_zero_padding(scenario):
     paper = IntersectionEnv(scenario)
     params = replace_params(env.default_params, density=5.0)  # sparse: some targets missing
     keys = jax.random.split(jax.random.PRNGKey(0), 64)
-    obs, _ = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
-    base, _ = jax.vmap(paper.reset, in_axes=(0, None))(keys, params)
+    obs, _ = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
+    base, _ = jax.jit(jax.vmap(paper.reset, in_axes=(0, None)))(keys, params)
     assert obs.shape == (64, 30) and env.observation_size == 30
     # The paper's features come first; the left turn's conflict targets may be other cars
     # (they include the oncoming left-turners), go straight's are the same roles.
@@ -414,8 +414,8 @@ def test_conflict_time_observation_is_conflict_plus_arrival_times(scenario):
     conflict = IntersectionEnv(scenario, observation="conflict")
     params = replace_params(env.default_params, density=5.0)
     keys = jax.random.split(jax.random.PRNGKey(1), 64)
-    obs, _ = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
-    base, _ = jax.vmap(conflict.reset, in_axes=(0, None))(keys, params)
+    obs, _ = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
+    base, _ = jax.jit(jax.vmap(conflict.reset, in_axes=(0, None)))(keys, params)
     assert obs.shape == (64, 33) and env.observation_size == 33
     np.testing.assert_array_equal(obs[:, :30], base)
     tgt = np.asarray(obs[:, 6:24]).reshape(64, 3, 6)
