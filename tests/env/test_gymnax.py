@@ -187,21 +187,22 @@ def test_action_repeat_holds_the_action_sums_rewards_and_stops_at_the_end():
     rep, params = hgx.make(IDS[1], action_level="behavior", action_repeat=3)
     one, _ = hgx.make(IDS[1], action_level="behavior")
     assert rep != one and "action_repeat=3" in repr(rep)
-    _, state = one.reset_env(jax.random.PRNGKey(0), params)
+    _, state = jax.jit(one.reset_env)(jax.random.PRNGKey(0), params)
     key = jax.random.PRNGKey(1)
-    obs3, state3, reward3, done3, info3 = jax.jit(rep.step_env)(key, state, 1, params)
+    rep_step, one_step = jax.jit(rep.step_env), jax.jit(one.step_env)  # compiled once each
+    obs3, state3, reward3, done3, info3 = rep_step(key, state, 1, params)
     st, total = state, 0.0
     for k in jax.random.split(key, 3):
-        obs, st, reward, done, info = one.step_env(k, st, 1, params)
+        obs, st, reward, done, info = one_step(k, st, 1, params)
         total += float(reward)
     assert int(state3.step) == int(state.step) + 3 and not bool(done3)
     np.testing.assert_allclose(reward3, total, rtol=1e-5)
-    np.testing.assert_allclose(obs3, obs, rtol=1e-5, atol=1e-5)  # jit against eager
+    np.testing.assert_allclose(obs3, obs, rtol=1e-5, atol=1e-5)
     # The ego one step from the time limit: the first inner step ends the episode.
     last = jnp.asarray(params.world.max_steps - 1, state.step.dtype)
     late = eqx.tree_at(lambda s: s.step, state, last)
-    obs_e, state_e, reward_e, done_e, info_e = one.step_env(key, late, 1, params)
-    out = rep.step_env(key, late, 1, params)
+    obs_e, state_e, reward_e, done_e, info_e = one_step(key, late, 1, params)
+    out = rep_step(key, late, 1, params)
     assert bool(done_e) and bool(out[3]) and int(out[1].step) == int(state_e.step)
     np.testing.assert_allclose(out[2], reward_e, rtol=1e-6)
     with pytest.raises(ValueError, match="action_repeat = 0 must be an integer >= 1"):
