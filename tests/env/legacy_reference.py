@@ -12,6 +12,7 @@ Run on today's code it writes the same file again, as long as the legacy setting
 
 from __future__ import annotations
 
+import functools
 import json
 import pathlib
 import sys
@@ -59,6 +60,13 @@ def trajectories(scenario: str, seed: int, params):
     Returns a dict of numpy arrays: bg_s, bg_speed, bg_valid of shape (STEPS + 1, N) and
     ego_x, ego_y of shape (STEPS + 1,), row 0 being the reset.
     """
+    out = _program(scenario)(jax.random.PRNGKey(seed), params)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+@functools.cache
+def _program(scenario: str):
+    """The jitted run of `trajectories` for `scenario`: one compile for all its seeds."""
     env = IntersectionEnv(scenario)
 
     def run(key, p):
@@ -76,8 +84,7 @@ def trajectories(scenario: str, seed: int, params):
         return {"bg_s": traj.vehicles.s, "bg_speed": traj.vehicles.speed,
                 "bg_valid": traj.vehicles.valid, "ego_x": traj.ego.x, "ego_y": traj.ego.y}
 
-    out = jax.jit(run)(jax.random.PRNGKey(seed), params)
-    return {k: np.asarray(v) for k, v in out.items()}
+    return jax.jit(run)
 
 
 def all_trajectories():
