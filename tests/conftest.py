@@ -52,3 +52,18 @@ def private_compilation_cache(tmp_path_factory):
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv(CACHE_ENV, str(where))
         yield
+
+
+@pytest.fixture(scope="module", autouse=True)
+def release_compiled_programs():
+    """After each test file, drop JAX's in-memory compiled programs: a worker otherwise keeps
+    every program of every file it ran (6 GB each by the end of the suite, two workers and
+    the processes they start on a 24 GB machine); a program that a later file needs again is
+    read from the session's persistent compilation cache, where there is one."""
+    yield
+    import gc
+
+    import jax
+
+    jax.clear_caches()
+    gc.collect()

@@ -123,10 +123,14 @@ def policy_like(config: dict):
     """Shapes of the networks a policy checkpoint of training config `config` holds."""
     spec = spec_from_config(config)
     seeds, k = int(config["num_seeds"]), int(config.get("snapshot_ensemble", 1))
-    keys = jax.random.split(jax.random.PRNGKey(0), seeds * k).reshape(
-        (seeds, k, 2) if k > 1 else (seeds, 2))
     one = lambda key: init_networks(key, spec)  # noqa: E731
-    return eqx.filter_eval_shape(jax.vmap(jax.vmap(one)) if k > 1 else jax.vmap(one), keys)
+
+    def stacked():  # traced only (the keys too): reading a checkpoint compiles nothing
+        keys = jax.random.split(jax.random.PRNGKey(0), seeds * k).reshape(
+            (seeds, k, 2) if k > 1 else (seeds, 2))
+        return (jax.vmap(jax.vmap(one)) if k > 1 else jax.vmap(one))(keys)
+
+    return eqx.filter_eval_shape(stacked)
 
 
 def seed_slice(nets, lo: int, hi: int):
@@ -175,14 +179,14 @@ def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
     except (KeyError, TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {str(path)!r} has a config this version cannot "
                               f"read ({type(err).__name__}: {err})") from None
+    seeds = int(config["num_seeds"])
+    if not ensemble and not 0 <= seed < seeds:
+        raise ValueError(f"train_seed = {seed} is out of range; the checkpoint holds seeds "
+                         f"0 to {seeds - 1}")
     _, nets = load(path, like, kind="policy")
     if ensemble:
         members = ensemble_members(nets, int(config.get("snapshot_ensemble", 1)))
         return LearnedPolicy(nets=ensemble_networks(members), spec=spec_from_config(config),
                              name=config["agent"], observation=config["observation"]), header
-    seeds = int(config["num_seeds"])
-    if not 0 <= seed < seeds:
-        raise ValueError(f"train_seed = {seed} is out of range; the checkpoint holds seeds "
-                         f"0 to {seeds - 1}")
     one = seed_slice(nets, seed, seed + 1)
     return (ppo.policy_of(config, one) if is_ppo else policy_of(config, one)), header

@@ -103,10 +103,14 @@ def network_of(config: dict) -> tuple[tuple[int, ...], str, bool]:
 def policy_like(config: dict):
     """The stacked actors (leaves (S, ...)) a peer run's policy checkpoint of `config` holds."""
     hidden, activation, norm = network_of(config)
-    one = actor_like(observation_size(config["observation"]), hidden, activation,
-                     layer_norm=norm)
     seeds = int(config["num_seeds"])
-    return jax.tree_util.tree_map(lambda x: jnp.zeros((seeds, *x.shape), x.dtype), one)
+
+    def stacked():  # traced only: reading a checkpoint compiles nothing
+        one = actor_like(observation_size(config["observation"]), hidden, activation,
+                         layer_norm=norm)
+        return jax.tree_util.tree_map(lambda x: jnp.zeros((seeds, *x.shape), x.dtype), one)
+
+    return eqx.filter_eval_shape(stacked)
 
 
 def policy_of(config: dict, actor: PPOActor) -> PPOPolicy:

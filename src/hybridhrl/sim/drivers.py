@@ -19,6 +19,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from hybridhrl._checks import check_range
 from hybridhrl.sim.idm import IDMParams
@@ -90,7 +91,9 @@ def _check_lower(owner, name, centre, spread, low, *, open_=False):
     c, s = _concrete_or_none(centre), _concrete_or_none(spread)
     if c is None or s is None:
         return
-    check_range(owner, f"{name} - {name}_spread", jnp.asarray(c) - jnp.asarray(s), low,
+    # numpy, not jnp: concrete values, and no XLA program compiled at import (the defaults
+    # are checked when the module is imported).
+    check_range(owner, f"{name} - {name}_spread", np.asarray(c) - np.asarray(s), low,
                 low_open=open_)
 
 

@@ -17,6 +17,7 @@ import dataclasses
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from hybridhrl._checks import check_range
 from hybridhrl.sim import idm
@@ -94,12 +95,11 @@ class TrafficParams(eqx.Module):
         check_range(o, "entry_gap_mean", self.entry_gap_mean, 0.0)
         check_range(o, "acc_coolness", self.acc_coolness, 0.0, 1.0)
         check_spreads(self.idm, self.drivers)
-        cap = self.drivers.brake_cap
-        if not isinstance(cap, jax.core.Tracer) and not isinstance(
-                self.idm.max_decel, jax.core.Tracer):
+        cap, spread = self.drivers.brake_cap, self.drivers.brake_cap_spread
+        if not any(isinstance(v, jax.core.Tracer) for v in (cap, spread, self.idm.max_decel)):
+            # numpy: concrete values, and no XLA program compiled when the module is imported
             check_range("DriverParams", "brake_cap + brake_cap_spread",
-                        jnp.asarray(cap) + jnp.asarray(self.drivers.brake_cap_spread), 0.0,
-                        self.idm.max_decel)
+                        np.asarray(cap) + np.asarray(spread), 0.0, self.idm.max_decel)
 
 
 def exit_coordinate(layout: Layout, veh: Vehicles):
