@@ -31,6 +31,7 @@ from hybridhrl.env.rewards import (
     hybrid_reward,
 )
 from hybridhrl.evaluate.comfort import Extremes, comfort_sample, episode_extremes
+from hybridhrl.evaluate.exported import cached_program
 from hybridhrl.evaluate.seeds import EVAL_SEED, NUM_TEST_CASES
 
 __all__ = ["COLLISION", "OFF_ROAD", "OUTCOMES", "SUCCESS", "TIMEOUT", "EpisodeRecord",
@@ -203,6 +204,24 @@ def _rollout_jit(env, policy, params, keys, num_steps, trajectory, probe=None):
     return _episodes(env, policy, params, num_steps, trajectory, keys, probe)
 
 
+def _out_tree(trajectory: bool):
+    """The structure of `_episodes`' result without a probe (known without tracing)."""
+    like = lambda cls: cls(**{f.name: 0 for f in dataclasses.fields(cls)})  # noqa: E731
+    return jax.tree_util.tree_structure(
+        (like(EpisodeRecord), like(Trajectory) if trajectory else None, None))
+
+
+def _program(env, policy, params, keys, num_steps: int, trajectory: bool, probe):
+    """`run(keys) -> _episodes(...)` for key batches of the shape of `keys`: without a probe,
+    the on-disk exported program where the compilation cache is on (`evaluate.exported`),
+    else the jitted rollout."""
+    cached = None if probe is not None else cached_program(
+        "rollout", lambda tree, k: _episodes(*tree, num_steps, trajectory, k),
+        (env, policy, params), (keys,), _out_tree(trajectory), (num_steps, trajectory))
+    return cached or (lambda k: _rollout_jit(env, policy, params, k, num_steps, trajectory,
+                                             probe))
+
+
 def as_dynamic(tree):
     """Turn the Python-number leaves of an equinox pytree into arrays (one compile for all
     values: thresholds in a grid search, densities in a sweep)."""
@@ -248,16 +267,16 @@ def _chunked(env, policy, params, keys, trajectory, probe, chunk, progress):
     keys = jnp.asarray(keys)
     n = keys.shape[0]
     chunk = n if chunk is None else max(1, int(chunk))
+    run = _program(env, policy, dyn_params, keys[:chunk], num_steps, trajectory, probe)
     parts = []
     for start in range(0, n, chunk):
         part = keys[start:start + chunk]
         if part.shape[0] < chunk and n > chunk:  # pad the last chunk: one compiled shape
             pad = jnp.repeat(part[-1:], chunk - part.shape[0], axis=0)
-            out = _rollout_jit(env, policy, dyn_params, jnp.concatenate([part, pad]),
-                               num_steps, trajectory, probe)
+            out = run(jnp.concatenate([part, pad]))
             out = jax.tree_util.tree_map(lambda a, m=part.shape[0]: a[:m], out)
         else:
-            out = _rollout_jit(env, policy, dyn_params, part, num_steps, trajectory, probe)
+            out = run(part)
         parts.append(out)
         if progress is not None:
             jax.block_until_ready(out[0])

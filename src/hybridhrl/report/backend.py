@@ -18,7 +18,6 @@ shared filesystem).
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import logging
 import os
 import re
@@ -28,6 +27,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import hybridhrl
+from hybridhrl.evaluate.exported import source_digest
 
 RAY_HINT = "pip install 'hybridhrl[ray]'"
 RUN_CPUS = 1  # CPUs a Ray task of one run reserves (its seeds train side by side, vmapped)
@@ -142,16 +142,6 @@ def ray_backend(address: str | None = None, num_cpus: int | None = None) -> Iter
     finally:
         if started:
             ray.shutdown()
-
-
-def source_digest() -> str:
-    """sha256 of this hybridhrl's source (every .py and .json file of the package)."""
-    root = Path(hybridhrl.__file__).parent
-    digest = hashlib.sha256()
-    for path in sorted(root.rglob("*")):
-        if path.suffix in (".py", ".json") and "__pycache__" not in path.parts:
-            digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()
 
 
 def check_workers(ray, expected: str | None = None, timeout_s: float = WORKER_TIMEOUT_S) -> None:
