@@ -109,18 +109,21 @@ def test_a_program_that_returns_another_structure_is_refused(folder):
                                 jax.tree_util.tree_structure((0,)))
 
 
-def test_a_rollout_through_the_exported_program_is_the_jitted_rollout(folder, monkeypatch):
+@pytest.mark.parametrize("trajectory", [False, True])
+def test_a_rollout_through_the_exported_program_is_the_jitted_rollout(folder, monkeypatch,
+                                                                      trajectory):
     policy = load_policy("scripted", "left_turn")
     env, params = env_for("left_turn", policy), default_params("left_turn", max_steps=40)
     keys = case_keys(3, 6)
-    miss, _ = rollout(env, policy, params, keys, chunk=4)
+    miss = rollout(env, policy, params, keys, chunk=4, trajectory=trajectory)
     exported._deserialize.cache_clear()
-    hit, _ = rollout(env, policy, params, keys, chunk=4)
+    hit = rollout(env, policy, params, keys, chunk=4, trajectory=trajectory)
     monkeypatch.setattr(exported, "cache_folder", lambda: None)
-    plain, _ = rollout(env, policy, params, keys, chunk=4)
+    plain = rollout(env, policy, params, keys, chunk=4, trajectory=trajectory)
     assert len(list(folder.glob("*.jaxexport"))) == 1
+    assert (plain[1] is None) == (not trajectory)
     for a, b, c in zip(jax.tree_util.tree_leaves(miss), jax.tree_util.tree_leaves(hit),
                        jax.tree_util.tree_leaves(plain), strict=True):
         np.testing.assert_array_equal(a, c)
         np.testing.assert_array_equal(b, c)
-    assert dataclasses.fields(miss) == dataclasses.fields(plain)
+    assert dataclasses.fields(miss[0]) == dataclasses.fields(plain[0])
