@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import socket
+from types import SimpleNamespace
 
 import pytest
 
@@ -41,3 +42,51 @@ def test_a_refused_address_is_unreachable_at_once_and_a_listening_one_passes():
         backend.check_reachable(f"127.0.0.1:{port}")  # timeout: told at once
     with socket.create_server(("127.0.0.1", 0)) as server:
         backend.check_reachable(f"127.0.0.1:{server.getsockname()[1]}")
+
+
+class _TaskError(Exception):
+    """What the stand-in Ray raises for a task's own exception (RayTaskError's `cause`)."""
+
+    def __init__(self, cause):
+        super().__init__(str(cause))
+        self.cause = cause
+
+
+class _Ray:
+    """Ray's task API, enough for `_run_on_ray`: jobs named 'fail...' finish with an error at
+    once, 'ok...' finish at once, anything else never finishes; it records what is cancelled."""
+
+    exceptions = SimpleNamespace(RayTaskError=_TaskError)
+
+    def __init__(self):
+        self.cancelled = []
+
+    def remote(self, num_cpus):
+        return lambda call: SimpleNamespace(remote=lambda work, run, folder: run)
+
+    def wait(self, refs, num_returns=1, timeout=None):
+        ready = [r for r in refs if not r.startswith("slow")]
+        if timeout is None:  # blocks until `num_returns` are ready: here never more
+            assert len(ready) >= num_returns, "the stand-in would wait forever"
+        return ready[:num_returns] if timeout is None else ready, [r for r in refs
+                                                                   if r not in ready]
+
+    def get(self, ref):
+        if ref.startswith("fail"):
+            raise _TaskError(ValueError(f"{ref} failed"))
+
+    def cancel(self, ref):
+        self.cancelled.append(ref)
+
+
+def test_on_a_task_error_only_the_unfinished_tasks_are_cancelled():
+    """Cancelling a task whose reply is arriving aborts the driver in Ray 2.61 (it crashed a CI
+    worker): a finished task, failed or not, is never cancelled; the running ones are."""
+    ray, told = _Ray(), []
+    jobs = [("ok-a", "a"), ("fail-b", "b"), ("slow-c", "c"), ("ok-d", "d")]
+    with pytest.raises(ValueError, match="fail-b failed"):  # the task's error, as raised
+        backend._run_on_ray(ray, jobs, None, told.append)
+    assert told == ["ok-a"] and ray.cancelled == ["slow-c"]
+    ray, told = _Ray(), []
+    backend._run_on_ray(ray, [("ok-a", "a"), ("ok-b", "b")], None, told.append)
+    assert told == ["ok-a", "ok-b"] and ray.cancelled == []

@@ -188,12 +188,18 @@ def _run_on_ray(ray, jobs, work, told) -> None:
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
+                run = pending.pop(ref)  # finished: never cancelled (see below)
                 try:
                     ray.get(ref)
                 except ray.exceptions.RayTaskError as err:  # the task's own exception
                     cause = getattr(err, "cause", None)
                     raise (cause if isinstance(cause, Exception) else err) from err
-                told(pending.pop(ref))
+                told(run)
     finally:
-        for ref in pending:
-            ray.cancel(ref)
+        # Cancelling a task whose reply is arriving aborts this process in Ray 2.61 (a race
+        # of cancel with the task's completion: "Tried to complete task that was not
+        # pending", ray-project/ray#54846): only tasks not yet finished are cancelled.
+        if pending:
+            _, running = ray.wait(list(pending), num_returns=len(pending), timeout=0)
+            for ref in running:
+                ray.cancel(ref)
