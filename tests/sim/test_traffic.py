@@ -204,21 +204,30 @@ def test_reentry_waits_for_the_entry_gap(layout):
 
 
 def test_reentry_keeps_the_stopping_distance_to_a_slow_car_and_a_red_line(layout):
-    """A car entering behind a slow car (or before a red light) needs no hard braking."""
+    """A car entering behind a slow car (or before a red light) needs no hard braking
+    (20 entries each: one compiled program, vmapped over the entries' keys)."""
     rid = route_id(SOUTH, STRAIGHT_INNER)
+
+    @jax.jit
+    def entries(keys, veh, signals):
+        def one(key):
+            out = reenter(key, layout, veh, signals, P)
+            _, traj = run(layout, out, 200, signals=signals)
+            gap = traj.s[:, 0] - traj.s[:, 1] - 4.5
+            return out.valid[1], jnp.min(traj.accel[:, 1]), jnp.min(gap)
+        return jax.vmap(one)(keys)
+
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(20))
     for s_ahead, v_ahead, signals in ((30.0, 0.0, GREEN_ALL), (200.0, 0.0, RED_SOUTH)):
         veh = cars(rid, [s_ahead, 0.0], [v_ahead, 0.0], recycle=True)
         veh = Vehicles(**{**veh.__dict__, "valid": jnp.array([s_ahead < 100.0, False]),
                           "held": jnp.array([True, False]),
                           "recycle": jnp.array([False, True]),
                           "entry_gap": jnp.array([10.0, 10.0])})
-        for k in range(20):
-            out = reenter(jax.random.PRNGKey(k), layout, veh, signals, P)
-            assert bool(out.valid[1])
-            final, traj = run(layout, out, 200, signals=signals)
-            assert float(np.min(np.asarray(traj.accel[:, 1]))) > -4.0
-            gap = np.asarray(traj.s[:, 0] - traj.s[:, 1]) - 4.5
-            assert s_ahead > 100.0 or np.all(gap > 0.0)
+        entered, min_accel, min_gap = (np.asarray(a) for a in entries(keys, veh, signals))
+        assert entered.all()
+        assert (min_accel > -4.0).all()
+        assert s_ahead > 100.0 or (min_gap > 0.0).all()
 
 
 def test_vehicles_stay_on_their_route_poses(layout):
