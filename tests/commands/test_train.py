@@ -253,3 +253,9 @@ def test_tiny_run_leaves_checkpoint_curves_and_eval(tmp_path, capsys):
                      "--episodes", "2", "--out", str(result), "--no-paper"]) == 0
     doc = json.loads(result.read_text())
     assert doc["train_seed"] == 1 and doc["policy"].endswith("(seed 1)")
+
+
+def test_the_validation_line_gives_each_seeds_best_its_chunk_and_last():
+    v = {"best": [0.955, 0.9], "best_chunk": [84, 9], "last": [0.775, 0.9]}
+    assert train_cmd.validation_line(v) == ("validation safe success per seed, best (chunk) / "
+                                            "last: 95.5 (84) / 77.5, 90.0 (9) / 90.0")

@@ -1,4 +1,4 @@
-"""The driver's pure bookkeeping: the divergence check on the curve rows."""
+"""The driver's pure bookkeeping on the curve rows: the divergence check, the validation curve."""
 
 from __future__ import annotations
 
@@ -30,3 +30,15 @@ def test_the_warning_names_the_seed_layer_chunk_and_ratio():
     msg = divergence_warning(49, 3, "loss_b", 1932.0, 0.27)
     assert msg.startswith("warning: seed 3: loss_b = 1.93e+03 in chunk 49")
     assert "7156x" in msg and "qmax_" in msg
+
+
+def test_the_validation_curve_gives_each_seeds_best_its_chunk_and_last():
+    from hybridhrl.train.driver import validation_curve
+
+    rows = [{"chunk": c, "seed": s, "test_safe_success": v}
+            for c, vals in ((4, (0.5, 0.9)), (9, (0.8, 0.7)), (14, (0.6, 0.95)))
+            for s, v in enumerate(vals)]
+    rows += [{"chunk": 15, "seed": s, "loss_b": 0.1} for s in range(2)]  # no validation there
+    assert validation_curve(rows, 2) == {"best": [0.8, 0.95], "best_chunk": [9, 14],
+                                         "last": [0.6, 0.95]}
+    assert validation_curve(rows[-2:], 2) is None  # no validation point at all

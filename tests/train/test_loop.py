@@ -226,6 +226,10 @@ def test_snapshot_ensemble_keeps_the_k_best_validation_checkpoints(tmp_path, tin
     resumed = run_training(c, tmp_path / "b", progress=False, final_eval=False, resume=True,
                            log=quiet, program=program)
     assert resumed["selected_chunks"] == full["selected_chunks"]
+    # The summary's validation curve covers the chunks before the interruption too.
+    assert resumed["validation_safe_success"] == full["validation_safe_success"]
+    assert full["validation_safe_success"]["last"] == [
+        float(r["test_safe_success"]) for r in rows if int(r["chunk"]) == c.num_chunks - 1]
     pol, _ = load_policy_checkpoint(tmp_path / "a" / "policy.ckpt", seed=1)
     assert isinstance(pol.nets.behavior, MeanQ)
     assert pol.nets.behavior.stacked.mlp.layers[0].weight.shape[0] == 2

@@ -6,7 +6,8 @@ Leaves in --out: state.ckpt (resume with --resume), policy.ckpt (for `hybridhrl 
 --policy`), curves.csv, eval.json / eval_seed{i}.json (500 test cases), summary.json, and
 with --tensorboard the curves as TensorBoard events in tensorboard/seed{i}/.
 The closing summary leads with the final evaluation's success, forced brake, safe success
-and comfortable (nuPlan's comfort bounds), mean ± std over the seeds, then the other columns.
+and comfortable (nuPlan's comfort bounds), mean ± std over the seeds, then the other columns;
+where the run validated, each seed's best validation safe success (its chunk) and its last.
 
 Everything is checked before anything is compiled or written: the config (every --set value,
 nested ones included), --out (a folder that already holds a run is refused unless --resume;
@@ -250,6 +251,8 @@ def run(args) -> int:
     if summary.get("final_eval"):
         print("  " + _metrics_line(summary["final_eval"], HEADLINE))
         print("  " + _metrics_line(summary["final_eval"], DETAIL))
+    if summary.get("validation_safe_success"):
+        print("  " + validation_line(summary["validation_safe_success"]))
     if summary.get("final_eval_ensemble"):
         print(f"  ensembles of {config.ensemble_size} seeds: "
               + _metrics_line(summary["final_eval_ensemble"], HEADLINE))
@@ -262,6 +265,13 @@ def run(args) -> int:
 HEADLINE = ("success", "forced_brake", "safe_success", "comfortable")
 DETAIL = ("collision", "off_road", "timeout", "behavior_reward", "throttle_reward",
           "steering_reward", "steps")
+
+
+def validation_line(v: dict) -> str:
+    """Each seed's best validation safe success (its chunk) and last, in percent."""
+    return "validation safe success per seed, best (chunk) / last: " + ", ".join(
+        f"{100 * b:.1f} ({ch}) / {100 * x:.1f}"
+        for b, ch, x in zip(v["best"], v["best_chunk"], v["last"], strict=True))
 
 
 def _metrics_line(fe: dict, keys) -> str:

@@ -382,6 +382,21 @@ def _train_chunks(program: TrainProgram, out, p: Progress, show: bool, max_chunk
     return p, time.time() - wall0
 
 
+def validation_curve(rows: list[dict], num_seeds: int) -> dict | None:
+    """Each seed's best and last validation safe success, and the best's chunk, from the
+    curves' rows; None without validation points. The best of many 200-case points sits
+    above the last by chance (docs/experiments.md, "What the stability target can measure"):
+    a gap of a few points is noise, not a collapse."""
+    points = [[(int(r["chunk"]), float(r["test_safe_success"])) for r in rows
+               if int(r["seed"]) == s and r.get("test_safe_success") is not None]
+              for s in range(num_seeds)]
+    if not all(points):
+        return None
+    best = [max(pts, key=lambda cv: cv[1]) for pts in points]
+    return {"best": [v for _, v in best], "best_chunk": [ch for ch, _ in best],
+            "last": [pts[-1][1] for pts in points]}
+
+
 def _finish(program: TrainProgram, out, p: Progress, wall: float, final_eval: bool,
             test_cases: int) -> dict:
     """The summary; for a finished run also policy.ckpt, the final evaluation, summary.json."""
@@ -390,6 +405,9 @@ def _finish(program: TrainProgram, out, p: Progress, wall: float, final_eval: bo
                "finished": p.chunks_done >= c.num_chunks,
                "steps_per_env": p.chunks_done * c.chunk_steps,
                "env_steps_per_seed": p.chunks_done * c.chunk_steps * c.num_envs}
+    curve = validation_curve(p.rows, c.num_seeds)
+    if curve is not None:
+        summary["validation_safe_success"] = curve
     final_nets = p.state.nets
     if c.select_best and p.best is not None:
         final_nets, score, chunk = shipped(p.best, p.state.nets, c.snapshot_ensemble)
