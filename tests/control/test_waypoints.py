@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -43,6 +45,36 @@ def test_candidates_offset_the_reference_point_and_snap_back():
     assert cands[2, 2] == pytest.approx(0.5 * cands[3, 2])
     for k in range(6):
         assert int(nearest_waypoint(jnp.asarray(cands), jnp.asarray(cands[k]))) == k
+
+
+
+@pytest.mark.parametrize("lane_x", [1.75, 5.25])  # the inner and the outer (curb) lane
+def test_on_road_moves_only_the_candidates_off_the_road_back_onto_the_path(lane_x):
+    """With `on_road`, no candidate puts the ego's box off the drivable surface; those that
+    would (the outer lane's 1 m offset towards the curb, 7 m from the centre line: its box
+    reaches 7.15 m) move to the path at their own speed, the rest are unchanged."""
+    from hybridhrl.scenarios.base import layout_of
+    from hybridhrl.sim.collision import box_off_road
+
+    _, params, state = base("go_straight")
+    state = with_task(no_cars(with_ego(state, lane_x, -40.0, jnp.pi / 2, 6.0)), 0, -1)
+    grid = WaypointGrid(lateral_offsets=(-1.0, -0.5, 0.0, 0.5, 1.0), speed_levels=(0.5, 1.0))
+    cands = [np.asarray(waypoint_targets("go_straight", options.CONSERVATIVE, state, params,
+                                         dataclasses.replace(grid, on_road=on)))
+             for on in (False, True)]
+    ego_p = params.ego
+
+    def off(c):
+        return np.asarray(box_off_road(layout_of(params), c[:, 0], c[:, 1], jnp.pi / 2,
+                                       ego_p.length, ego_p.width))
+
+    moved = off(cands[0])
+    assert not off(cands[1]).any()
+    assert np.array_equal(cands[1][~moved], cands[0][~moved])
+    path = cands[0][4:6]  # offset 0 at both speeds
+    assert np.allclose(cands[1][moved], path[np.flatnonzero(moved) % 2])
+    assert moved.sum() == (2 if lane_x > 5 else 0)  # the curb side only; the inner lane's
+    # offset towards the centre line is on the road (the oncoming lanes)
 
 
 def test_waypoint_action_is_bounded_and_vmappable():

@@ -17,6 +17,8 @@ import jax.numpy as jnp
 
 from hybridhrl.control import options
 from hybridhrl.control.pid import ControllerParams, lookahead_distance, track_waypoint
+from hybridhrl.scenarios.base import layout_of
+from hybridhrl.sim.collision import box_off_road
 
 SPEED_SCALE = 1.0  # [m/s] per metre when comparing waypoints (speed vs position distance)
 LOOKAHEAD_MODES = ("fixed", "controller")
@@ -37,6 +39,10 @@ class WaypointGrid:
         that the grid's (offset 0, factor 1) waypoint is the option's own command
         (`options.option_action`). At a crawl a fixed 8 m look-ahead steers too gently to
         pull out from behind a standing car and the car stalls there (docs/experiments.md).
+      on_road: a candidate where the ego's box, standing on it along the path, would leave
+        the drivable surface is moved back onto the path (offset 0, its speed kept): the
+        layer cannot aim the car off the road (with the controllers' short look-ahead an
+        outer offset held a few steps does; docs/experiments.md).
     """
 
     lateral_offsets: tuple = (-1.0, -0.5, 0.0, 0.5, 1.0)
@@ -44,6 +50,7 @@ class WaypointGrid:
     lookahead: float = 5.0
     relative_speed: bool = True
     lookahead_mode: str = "fixed"
+    on_road: bool = False
 
     def __post_init__(self):
         if self.lookahead_mode not in LOOKAHEAD_MODES:
@@ -81,6 +88,10 @@ def waypoint_targets(scenario_name: str, option, env_state, env_params, grid: Wa
     lev = jnp.asarray(grid.speed_levels, jnp.float32)
     px = x - jnp.sin(h) * off  # left normal of heading h is (-sin h, cos h)
     py = y + jnp.cos(h) * off
+    if grid.on_road:
+        ego_p = env_params.ego
+        off_road = box_off_road(layout_of(env_params), px, py, h, ego_p.length, ego_p.width)
+        px, py = jnp.where(off_road, x, px), jnp.where(off_road, y, py)
     speeds = lev * v_ref if grid.relative_speed else lev
     n_off, n_spd = off.shape[0], lev.shape[0]
     return jnp.stack([

@@ -88,6 +88,8 @@ class NetworkConfig:
       lookahead: three-layer waypoint distance along the reference path [m] ('fixed').
       lookahead_mode: 'fixed' (`lookahead`) or 'controller': the options' controllers' own
         speed-dependent look-ahead (`control.waypoints.WaypointGrid`).
+      waypoints_on_road: three-layer candidates that would put the ego's box off the road
+        are moved back onto the option's path (`WaypointGrid.on_road`).
     """
 
     hidden: tuple = (128, 128)
@@ -97,10 +99,14 @@ class NetworkConfig:
     speed_levels: tuple = (0.0, 0.5, 1.0, 1.25)
     lookahead: float = 8.0
     lookahead_mode: str = "fixed"
+    waypoints_on_road: bool = False
 
     def __post_init__(self):
         o = "NetworkConfig"
         check_choice(o, "lookahead_mode", self.lookahead_mode, LOOKAHEAD_MODES)
+        if not isinstance(self.waypoints_on_road, bool):
+            raise ValueError(f"{o}.waypoints_on_road = {self.waypoints_on_road!r} must be true "
+                             "or false")
         object.__setattr__(self, "hidden", _numbers(o, "hidden", self.hidden, 1, 65536,
                                                     integer=True, max_len=16))
         object.__setattr__(self, "lateral_offsets",
