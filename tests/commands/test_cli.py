@@ -24,6 +24,20 @@ def test_help_exits_zero(argv, capsys):
     assert out.startswith("usage: hybridhrl")
 
 
+
+@pytest.mark.parametrize("command", ["evaluate", "render", "oracle"])
+def test_every_policy_by_name_is_in_the_help_of_each_command_taking_one(command, capsys):
+    """The names a --policy help lists are the registry's (the look-ahead was missing)."""
+    from hybridhrl.agents.names import BUILTIN_POLICIES
+    from hybridhrl.evaluate.policies import policy_names
+
+    assert sorted(BUILTIN_POLICIES) == policy_names()
+    cli.main([command, "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    policy_help = text[text.rindex("--policy NAME"):]  # its entry, not the usage line
+    for name in BUILTIN_POLICIES:
+        assert f" {name}" in policy_help[:200], (command, name)
+
 def test_top_level_help_lists_every_command(capsys):
     assert set(TOOLS) <= set(cli.COMMANDS)
     cli.main(["--help"])

@@ -11,3 +11,12 @@ HEURISTIC_AGENTS = ("hybrid2", "hybrid3")  # trained with the adjusted heuristic
 PEER_AGENTS = ("ppo", "pqn")
 # The layer of a trained hierarchical agent kept when paired with the rule (`agents.layers`).
 PAIRED_LAYERS = ("behavior", "action")
+# The policies every command that takes --policy knows by name (`evaluate.policies.POLICIES`),
+# besides a checkpoint.
+BUILTIN_POLICIES = ("rule", "lookahead", "scripted", "random")
+
+
+def policy_choices(default: str | None) -> str:
+    """'rule (default), lookahead, scripted, random' for a --policy help text."""
+    return ", ".join(f"{n} (default)" if n == default else n
+                     for n in sorted(BUILTIN_POLICIES, key=lambda n: n != default))

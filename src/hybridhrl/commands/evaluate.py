@@ -14,7 +14,7 @@ and adds `backend`, `sumo_model` and SUMO's own counts (`sumo`) to the JSON.
 
 from __future__ import annotations
 
-from hybridhrl.agents.names import PAIRED_LAYERS
+from hybridhrl.agents.names import PAIRED_LAYERS, policy_choices
 from hybridhrl.commands import (
     UserError,
     add_cases_arguments,
@@ -35,7 +35,7 @@ SUMO_MODELS = ("krauss", "idm")
 def add_arguments(parser):
     add_scenario_argument(parser, allow_both=True, default="both")
     parser.add_argument("--policy", default="rule", metavar="NAME",
-                        help="policy: rule (default), scripted, random, or a checkpoint "
+                        help=f"policy: {policy_choices('rule')}, or a checkpoint "
                         "(RUN_DIR or RUN_DIR/policy.ckpt from hybridhrl train; with --scenario "
                         "both it runs on the scenario it was trained on)")
     add_cases_arguments(parser)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 
+from hybridhrl.agents.names import policy_choices
 from hybridhrl.commands import (
     UserError,
     add_cases_arguments,
@@ -32,7 +33,7 @@ def add_arguments(parser):
                         help="traffic density [veh/km/lane] (default: the calibrated one)")
     add_cases_arguments(parser)
     parser.add_argument("--policy", default=None, metavar="NAME",
-                        help="also place this policy's failures: rule, scripted, random, or a "
+                        help=f"also place this policy's failures: {policy_choices(None)}, or a "
                         "checkpoint (RUN_DIR or RUN_DIR/policy.ckpt)")
     parser.add_argument("--train-seed", type=int_in(0), default=None, metavar="I",
                         help="with a checkpoint --policy: its training seed I (default: 0)")

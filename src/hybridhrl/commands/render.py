@@ -6,6 +6,7 @@ the default is the scripted demo driver.
 
 from __future__ import annotations
 
+from hybridhrl.agents.names import policy_choices
 from hybridhrl.commands import (
     EPISODES_MAX,
     UserError,
@@ -35,7 +36,7 @@ def add_arguments(parser):
     parser.add_argument("--steps", type=int_in(1, MAX_EPISODE_STEPS), default=None,
                         help="episode length limit in steps (default: the scenario's max_steps)")
     parser.add_argument("--policy", default="scripted", metavar="NAME",
-                        help="who drives: scripted (default), rule, random, or a checkpoint "
+                        help=f"who drives: {policy_choices('scripted')}, or a checkpoint "
                         "(RUN_DIR or RUN_DIR/policy.ckpt from hybridhrl train)")
     parser.add_argument("--train-seed", type=int_in(0), default=None, metavar="I",
                         help="a checkpoint: its training seed I drives (default: 0)")
