@@ -66,6 +66,12 @@ def check_int(owner: str, name: str, value, low: int, high: int | None = None) -
         raise ValueError(f"{owner}.{name} = {value!r} is out of range; allowed {allowed}")
 
 
+def check_bool(owner: str, name: str, value) -> None:
+    """Raise ValueError naming `owner.name` unless `value` is a bool (not 0 or 1)."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{owner}.{name} = {value!r} must be true or false")
+
+
 def check_choice(owner: str, name: str, value, choices) -> None:
     """Raise ValueError when `value` is not one of `choices` (also for unhashable values)."""
     try:

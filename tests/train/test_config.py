@@ -43,6 +43,8 @@ def test_bad_values_name_the_field():
         TrainConfig(option_lambda=1.5, option_sequence=4)
     with pytest.raises(ValueError, match="NetworkConfig.lookahead_mode"):
         TrainConfig(network={"lookahead_mode": "far"})
+    with pytest.raises(ValueError, match="NetworkConfig.waypoints_on_road = 1 must be true"):
+        TrainConfig(network={"waypoints_on_road": 1})
 
 
 def test_overrides_merge_nested():

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from hybridhrl._checks import check_choice, check_int, check_range
+from hybridhrl._checks import check_bool, check_choice, check_int, check_range
 from hybridhrl._io import CONFIG_DIR
 from hybridhrl.agents.names import (
     AGENT_ARCHITECTURE,
@@ -104,9 +104,7 @@ class NetworkConfig:
     def __post_init__(self):
         o = "NetworkConfig"
         check_choice(o, "lookahead_mode", self.lookahead_mode, LOOKAHEAD_MODES)
-        if not isinstance(self.waypoints_on_road, bool):
-            raise ValueError(f"{o}.waypoints_on_road = {self.waypoints_on_road!r} must be true "
-                             "or false")
+        check_bool(o, "waypoints_on_road", self.waypoints_on_road)
         object.__setattr__(self, "hidden", _numbers(o, "hidden", self.hidden, 1, 65536,
                                                     integer=True, max_len=16))
         object.__setattr__(self, "lateral_offsets",
@@ -283,8 +281,7 @@ class TrainConfig:
             raise ValueError(f"{o}.ensemble_size = {self.ensemble_size} must divide num_seeds "
                              f"= {self.num_seeds} (the seeds are grouped into ensembles)")
         for name in ("stopping_rule", "select_best"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{o}.{name} = {getattr(self, name)!r} must be true or false")
+            check_bool(o, name, getattr(self, name))
         if self.snapshot_ensemble > 1 and not (self.select_best and self.eval_every > 0):
             raise ValueError(f"{o}.snapshot_ensemble = {self.snapshot_ensemble} needs "
                              "select_best = true and eval_every > 0 (it keeps the best "
