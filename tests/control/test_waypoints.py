@@ -19,6 +19,8 @@ from hybridhrl.control.waypoints import (
     waypoint_action,
     waypoint_targets,
 )
+from hybridhrl.scenarios.base import layout_of
+from hybridhrl.sim.collision import box_off_road
 from scenes import base, no_cars, with_ego, with_task
 
 
@@ -53,9 +55,6 @@ def test_on_road_moves_only_the_candidates_off_the_road_back_onto_the_path(lane_
     """With `on_road`, no candidate puts the ego's box off the drivable surface; those that
     would (the outer lane's 1 m offset towards the curb, 7 m from the centre line: its box
     reaches 7.15 m) move to the path at their own speed, the rest are unchanged."""
-    from hybridhrl.scenarios.base import layout_of
-    from hybridhrl.sim.collision import box_off_road
-
     _, params, state = base("go_straight")
     state = with_task(no_cars(with_ego(state, lane_x, -40.0, jnp.pi / 2, 6.0)), 0, -1)
     grid = WaypointGrid(lateral_offsets=(-1.0, -0.5, 0.0, 0.5, 1.0), speed_levels=(0.5, 1.0))

@@ -54,7 +54,7 @@ class _TaskError(Exception):
 
 class _Ray:
     """Ray's task API, enough for `_run_on_ray`: jobs named 'fail...' finish with an error at
-    once, 'ok...' finish at once, anything else never finishes; it records what is cancelled."""
+    once, 'ok...' finish at once, 'slow...' never finish; it records what is cancelled."""
 
     exceptions = SimpleNamespace(RayTaskError=_TaskError)
 
@@ -66,10 +66,10 @@ class _Ray:
 
     def wait(self, refs, num_returns=1, timeout=None):
         ready = [r for r in refs if not r.startswith("slow")]
-        if timeout is None:  # blocks until `num_returns` are ready: here never more
+        if timeout is None:  # blocks until `num_returns` are ready and returns those
             assert len(ready) >= num_returns, "the stand-in would wait forever"
-        return ready[:num_returns] if timeout is None else ready, [r for r in refs
-                                                                   if r not in ready]
+            ready = ready[:num_returns]
+        return ready, [r for r in refs if r not in ready]
 
     def get(self, ref):
         if ref.startswith("fail"):
