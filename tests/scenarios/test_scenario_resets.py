@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -245,3 +246,51 @@ def test_go_straight_conflict_gaps_are_road_and_lane_offsets():
     lane_x = np.concatenate([own_x, adj_x, adj_x], axis=1)
     np.testing.assert_allclose(ego_gap[present], np.abs(ego_x - lane_x)[present], atol=1e-4)
     assert np.all(car_gap[:, 0][present[:, 0]] >= 0.0) and np.all(car_gap[:, 2][present[:, 2]] < 0)
+
+
+def test_go_straight_task_lanes_roles_keep_the_target_lane_past_the_line():
+    """With `task_lanes` the roles are taken in the start lane and the other one wherever the
+    ego is; with the paper's nearest-lane reading they swap once the ego is past the line, and
+    the follower in the lane it moves into drops out (it is behind the ego in its own lane)."""
+    env, params, state = resets("go_straight", 64)
+    layout = layout_of(params)
+    scenario = get_scenario("go_straight")
+    start = np.asarray(state.task.start_lane)
+    # Move every ego 0.3 m past the line between the lanes, towards the other lane.
+    line = 0.5 * (float(lane_centre_x(layout, 0)) + float(lane_centre_x(layout, 1)))
+    sign = np.where(start == 0, 1.0, -1.0)  # lane 1 is the outer one (larger x)
+    moved = eqx.tree_at(lambda e: e.x, state.ego, jnp.asarray(line + 0.3 * sign, jnp.float32))
+
+    def roles(ego, s, mode):
+        return scenario.targets(layout, ego, s.vehicles, s.task, mode)
+
+    def lanes_of(idx, present):
+        vx = np.asarray(jax.vmap(lambda s: vehicle_poses(layout, s.vehicles)[0])(state))
+        x = np.take_along_axis(vx, np.asarray(idx), axis=1)
+        lane = np.where(np.abs(x - float(lane_centre_x(layout, 0)))
+                        <= np.abs(x - float(lane_centre_x(layout, 1))), 0, 1)
+        return np.where(np.asarray(present), lane, -1)
+
+    task_idx, task_present = jax.vmap(lambda e, s: roles(e, s, "task_lanes"))(moved, state)
+    near_idx, near_present = jax.vmap(lambda e, s: roles(e, s, "paper"))(moved, state)
+    task_lanes, near_lanes = lanes_of(task_idx, task_present), lanes_of(near_idx, near_present)
+    other = 1 - start
+    # task_lanes: role 0 in the start lane, roles 1-2 in the other lane (where present).
+    assert np.all(task_lanes[:, 0][task_present[:, 0]] == start[task_present[:, 0]])
+    for r in (1, 2):
+        assert np.all(task_lanes[:, r][task_present[:, r]] == other[task_present[:, r]])
+    # Nearest lane: past the line the "adjacent" lane is the start lane.
+    for r in (1, 2):
+        assert np.all(near_lanes[:, r][near_present[:, r]] == start[near_present[:, r]])
+    assert task_present[:, 2].sum() > 10  # the target-lane followers the test is about
+    # Before the line (at the reset) both readings give the same cars.
+    t0 = jax.vmap(lambda e, s: roles(e, s, "task_lanes"))(state.ego, state)
+    p0 = jax.vmap(lambda e, s: roles(e, s, "paper"))(state.ego, state)
+    for a, b in zip(t0, p0, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # On the left turn task_lanes is the paper's observation.
+    env_p, params_p, state_p = resets("left_turn", 16)
+    env_t = IntersectionEnv("left_turn", observation="task_lanes")
+    obs_p = jax.vmap(lambda s: env_p.observe(layout_of(params_p), s, params_p)[0])(state_p)
+    obs_t = jax.vmap(lambda s: env_t.observe(layout_of(params_p), s, params_p)[0])(state_p)
+    np.testing.assert_array_equal(np.asarray(obs_p), np.asarray(obs_t))

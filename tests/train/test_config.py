@@ -122,6 +122,18 @@ def test_paper_ensemble_is_paper_conflict_timed_with_four_snapshots():
         assert b.num_evaluations == b.total_steps // (b.chunk_steps * 2) >= 4
 
 
+def test_paper_lambda_departs_from_paper_only_where_it_measured_better():
+    """Each departure of `paper-lambda` lands on the agent it was measured on."""
+    gs3, gs2 = (load_preset("paper-lambda", "go_straight", a) for a in ("hybrid3", "hybrid2"))
+    assert (gs3.observation, gs2.observation) == ("task_lanes", "paper")
+    assert gs3.network.waypoints_on_road and gs3.network.lookahead_mode == "controller"
+    assert (gs3.option_sequence, gs3.option_lambda) == (8, 0.9)
+    lt2, lt3 = (load_preset("paper-lambda", "left_turn", a) for a in ("hybrid2", "hybrid3"))
+    assert (lt2.observation, lt3.observation) == ("conflict_time", "paper")
+    assert lt2.option_sequence == load_preset("paper", "left_turn").option_sequence
+    assert lt2.replace(observation="paper") == load_preset("paper", "left_turn", "hybrid2")
+
+
 def test_removed_options_load_when_inert_and_are_refused_otherwise():
     """A config written before the options were removed (e.g. a checkpoint header) loads
     when they were at their inert values; an active one is refused by name."""

@@ -15,7 +15,11 @@ which the paper's distance and TTC leave open (the ego meets the far lane later)
 `conflict_time` vector appends to `conflict`, per target, the time the car needs to reach that
 point at its current speed, car_gap / max(speed, ARRIVAL_MIN_SPEED) / TTC_MAX, clipped to
 +-1 (negative once past; 33 features): the gap a waiting ego has to judge, a ratio a ReLU MLP
-only approximates. Missing targets are all zeros, flag included.
+only approximates. The `task_lanes` vector is the `paper` one with go straight's roles taken in
+the task's lanes (the start lane's leader, the other lane's leader and follower) instead of
+the lanes nearest the ego: a lane change past the line keeps the car it cuts in front of in
+view (`scenarios.go_straight`); on the left turn it is `paper`. Missing targets are all zeros,
+flag included.
 """
 
 from __future__ import annotations
@@ -40,7 +44,8 @@ ARRIVAL_MIN_SPEED = 0.5  # [m/s] floor of the speed that divides car_gap (stoppe
 
 
 def observation_size(mode: str) -> int:
-    """Length of the observation vector for `mode` ('paper', 'conflict' or 'conflict_time')."""
+    """Length of the observation vector for `mode` ('paper', 'conflict', 'conflict_time' or
+    'task_lanes')."""
     base = EGO_FEATURES + NUM_TARGETS * TARGET_FEATURES
     if mode == "conflict":
         return base + NUM_TARGETS * CONFLICT_TARGET_FEATURES

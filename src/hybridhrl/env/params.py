@@ -16,7 +16,7 @@ from hybridhrl.sim.idm import IDMParams
 from hybridhrl.sim.signal import SignalParams
 from hybridhrl.sim.traffic import TrafficParams
 
-OBSERVATION_MODES = ("paper", "conflict", "conflict_time")
+OBSERVATION_MODES = ("paper", "conflict", "conflict_time", "task_lanes")
 MAX_VEHICLE_SLOTS = 64
 LANE_MARGIN = 1.0  # [m] a lane must be this much wider than the widest car (narrower lanes put
 # turning background cars onto their neighbours: overlaps in 18 % of episodes at 2.6 m)
@@ -30,8 +30,9 @@ class EnvConfig:
       scenario: 'left_turn' or 'go_straight' (dashes accepted).
       max_vehicles: number of background-vehicle slots, 2..64.
       observation: 'paper' (the paper's features), 'conflict' (adds each target's and the
-        ego's distance to where their paths meet) or 'conflict_time' (adds to 'conflict' each
-        target's time to reach that point).
+        ego's distance to where their paths meet), 'conflict_time' (adds to 'conflict' each
+        target's time to reach that point) or 'task_lanes' (the paper's features; go
+        straight's roles in the task's lanes, see `scenarios.go_straight`).
     """
 
     scenario: str = "left_turn"

@@ -6,7 +6,12 @@ a stopped car, or nothing is blocked. Other northbound cars flow in the free lan
 upstream after leaving), so a lane change needs a gap. Goal: the north exit, any lane.
 
 Target roles, in order: the leader in the ego's lane, the leader in the adjacent lane, the
-follower in the adjacent lane.
+follower in the adjacent lane. The ego's lane is the one whose centre is nearest (the paper's
+reading), or with the `task_lanes` observation the start lane, whichever lane the ego is in:
+then the adjacent lane is always the one a lane change goes to, and its follower (the car a
+change cuts in front of) stays in view once the ego is past the line. With the nearest lane
+that car drops out of the observation there: in the committed go-straight 3-layer run (seed
+0), 14 of its 26 forced brakes were braked by a car the agent could not see at that step.
 """
 
 from __future__ import annotations
@@ -167,9 +172,8 @@ class GoStraight:
     def targets(self, layout: Layout, ego: EgoState, veh: Vehicles, task: Task,
                 observation: str = "paper"):
         """(idx, present), shape (3,): ego-lane leader, adjacent leader, adjacent follower
-        (the same roles for every observation mode)."""
-        del observation
-        own = ego_lane(layout, ego)
+        of the ego's nearest lane, or with observation 'task_lanes' of the start lane."""
+        own = task.start_lane if observation == "task_lanes" else ego_lane(layout, ego)
         lead, lead_ok, _, _ = lane_neighbours(layout, ego, veh, own)
         adj_lead, adj_lead_ok, adj_follow, adj_follow_ok = lane_neighbours(
             layout, ego, veh, 1 - own)

@@ -215,8 +215,10 @@ class TrainConfig:
         default reward and forced brakes counted apart, the test evaluation uses the
         scenario's defaults.
       observation: 'paper' (the paper's 24 features), 'conflict' (adds each target's and the
-        ego's distance to where their paths meet) or 'conflict_time' (adds to 'conflict' each
-        target's time to reach that point; hybridhrl.env.observation).
+        ego's distance to where their paths meet), 'conflict_time' (adds to 'conflict' each
+        target's time to reach that point) or 'task_lanes' (the paper's features, go
+        straight's targets in the start lane and the lane it changes to, not the nearest
+        lane; hybridhrl.env.observation).
       reward_scale: factor on every reward before learning (Q-values stay O(10)); the logged
         rewards are unscaled.
       controller: the controller setting the agent drives with (`control.pid.CONTROLLERS`):
