@@ -199,3 +199,38 @@ def test_comfort_controller_bounds_the_two_layer_throttle_and_is_in_the_spec(sce
     judged = alive[:, 2:] & (v[:, :-2] > 0.5) & (v[:, 1:-1] > 0.5) & (v[:, 2:] > 0.5)
     assert judged.sum() > 20
     assert np.max(np.where(judged, jerk, 0.0)) <= 3.0 + 1e-2
+
+
+def test_three_layer_greedy_keeps_the_options_waypoint_within_the_margin():
+    """`WaypointGrid.margin`: the greedy trajectory choice is the argmax where it beats the
+    option's own waypoint by more than the margin, and that waypoint otherwise."""
+    import dataclasses
+
+    from hybridhrl.control.waypoints import default_waypoint
+
+    plain = spec("hybrid3")
+    nets = init_networks(jax.random.PRNGKey(5), plain)
+    arch = architecture(plain)
+    obs = jax.random.normal(jax.random.PRNGKey(6), (64, 24))
+    own = default_waypoint(plain.grid)
+
+    def picks(s, option):
+        return np.asarray(jax.vmap(lambda o: arch.greedy(s, nets, o, option).waypoint)(obs))
+
+    for option in (0, 1):
+        q = np.asarray(jax.vmap(lambda o, opt=option: nets.trajectory(o, opt))(obs))
+        gain = q.max(axis=1) - q[:, own]
+        margin = float(np.median(gain[gain > 0]))  # half the states switch, half do not
+        s = dataclasses.replace(plain, grid=dataclasses.replace(plain.grid, margin=margin))
+        expect = np.where(gain > margin, q.argmax(axis=1), own)
+        np.testing.assert_array_equal(picks(s, option), expect)
+        np.testing.assert_array_equal(picks(plain, option), q.argmax(axis=1))
+        assert 0 < (expect == own).sum() < len(expect)
+    config = {"agent": "hybrid3", "scenario": "go_straight", "observation": "paper",
+              "option_hold": 5, "stopping_rule": False,
+              "network": {"hidden": [16], "throttle_bins": 9, "steer_bins": 9,
+                          "lateral_offsets": [-1.0, 0.0, 1.0], "speed_levels": [0.5, 1.0],
+                          "lookahead": 8.0}}
+    assert spec_from_config(config).grid.margin == 0.0  # a checkpoint from before the field
+    config["network"]["waypoint_margin"] = 0.3
+    assert spec_from_config(config).grid.margin == 0.3

@@ -13,6 +13,8 @@ import pytest
 from hybridhrl.control import options
 from hybridhrl.control.waypoints import (
     WaypointGrid,
+    default_waypoint,
+    margin_argmax,
     nearest_waypoint,
     num_waypoints,
     rule_waypoint,
@@ -100,7 +102,8 @@ def test_controller_lookahead_makes_the_own_waypoint_the_options_command(scenari
     else:
         state = eqx.tree_at(lambda s: s.ego.speed, state, jnp.float32(speed))
     grid = WaypointGrid(lookahead_mode="controller")
-    own = grid.lateral_offsets.index(0.0) * len(grid.speed_levels) + grid.speed_levels.index(1.0)
+    own = default_waypoint(grid)
+    assert own == 2 * 4 + 2  # offsets (-1, -0.5, 0, 0.5, 1) x factors (0, 0.5, 1, 1.25)
     for option in (options.CONSERVATIVE, options.PROACTIVE):
         cands = waypoint_targets(scenario, option, state, params, grid)
         got = waypoint_action(state, params, cands[own])
@@ -114,3 +117,25 @@ def test_controller_lookahead_makes_the_own_waypoint_the_options_command(scenari
         waypoint_targets(scenario, options.CONSERVATIVE, state, params, grid)))
     with pytest.raises(ValueError, match="lookahead_mode"):
         WaypointGrid(lookahead_mode="far")
+
+
+def test_margin_argmax_leaves_the_default_only_for_a_clear_gain():
+    q = jnp.array([1.0, 1.2, 1.05, 0.9])
+    assert int(margin_argmax(q, 2, 0.0)) == 1  # plain argmax
+    assert int(margin_argmax(q, 2, 0.1)) == 1  # 1.2 - 1.05 = 0.15 > 0.1
+    assert int(margin_argmax(q, 2, 0.2)) == 2  # not by more than 0.2: the default
+    assert int(margin_argmax(q, 1, 5.0)) == 1  # the default is the best anyway
+    batch = jax.vmap(lambda row: margin_argmax(row, 0, 0.5))(jnp.array([[0.0, 0.4], [0.0, 0.6]]))
+    assert batch.tolist() == [0, 1]
+
+
+def test_a_margin_needs_the_options_own_waypoint_in_the_grid():
+    assert default_waypoint(WaypointGrid(lateral_offsets=(0.0, 1.0), speed_levels=(1.0, 0.5),
+                                         margin=0.3)) == 0
+    with pytest.raises(ValueError, match="margin"):
+        WaypointGrid(lateral_offsets=(-0.5, 0.5), margin=0.3)
+    with pytest.raises(ValueError, match="margin"):
+        WaypointGrid(speed_levels=(0.5, 1.5), margin=0.3)
+    with pytest.raises(ValueError, match="margin"):
+        WaypointGrid(margin=-1.0)
+    WaypointGrid(lateral_offsets=(-0.5, 0.5), margin=0.0)  # the plain argmax needs none

@@ -127,9 +127,11 @@ def test_paper_lambda_departs_from_paper_only_where_it_measured_better():
     gs3, gs2 = (load_preset("paper-lambda", "go_straight", a) for a in ("hybrid3", "hybrid2"))
     assert (gs3.observation, gs2.observation) == ("task_lanes", "paper")
     assert gs3.network.waypoints_on_road and gs3.network.lookahead_mode == "controller"
+    assert (gs3.network.waypoint_margin, gs2.network.waypoint_margin) == (0.2, 0.0)
     assert (gs3.option_sequence, gs3.option_lambda) == (8, 0.9)
     lt2, lt3 = (load_preset("paper-lambda", "left_turn", a) for a in ("hybrid2", "hybrid3"))
     assert (lt2.observation, lt3.observation) == ("conflict_time", "paper")
+    assert lt3.network.waypoint_margin == 0.0  # it costs the left turn
     assert lt2.option_sequence == load_preset("paper", "left_turn").option_sequence
     assert lt2.replace(observation="paper") == load_preset("paper", "left_turn", "hybrid2")
 
@@ -165,3 +167,13 @@ def test_validation_world_counts_forced_brakes_apart_and_uses_the_default_reward
     assert ev.forced_brake_is_collision is False
     assert float(ev.scene.density) == 12.0  # the training world's traffic is kept
     assert ev.reward == TrainConfig().env_params().reward
+
+
+def test_a_waypoint_margin_needs_the_options_own_waypoint():
+    from hybridhrl.train.config import NetworkConfig
+
+    assert NetworkConfig(waypoint_margin=0.3).waypoint_margin == 0.3
+    with pytest.raises(ValueError, match="NetworkConfig.waypoint_margin"):
+        NetworkConfig(waypoint_margin=0.3, lateral_offsets=(-1.0, 1.0))
+    with pytest.raises(ValueError, match="NetworkConfig.waypoint_margin"):
+        NetworkConfig(waypoint_margin=-0.1)

@@ -20,6 +20,8 @@ from hybridhrl.agents.spec import (
 )
 from hybridhrl.control.options import NUM_OPTIONS
 from hybridhrl.control.waypoints import (
+    default_waypoint,
+    margin_argmax,
     nearest_waypoint,
     rule_waypoint,
     waypoint_action,
@@ -46,8 +48,10 @@ class ThreeLayer:
 
     def greedy(self, spec: AgentSpec, nets, obs, option) -> Decision:
         zero = i32(0)
-        return Decision(option=i32(option), throttle=zero, steer=zero,
-                        waypoint=i32(jnp.argmax(nets.trajectory(obs, option))))
+        q = nets.trajectory(obs, option)
+        waypoint = (margin_argmax(q, default_waypoint(spec.grid), spec.grid.margin)
+                    if spec.grid.margin > 0.0 else jnp.argmax(q))
+        return Decision(option=i32(option), throttle=zero, steer=zero, waypoint=i32(waypoint))
 
     def action(self, spec: AgentSpec, d: Decision, env_state, env_params, ctrl):
         """The PID layer tracking the chosen waypoint of the option's candidates."""

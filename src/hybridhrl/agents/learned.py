@@ -60,7 +60,8 @@ def spec_from_config(config: dict) -> AgentSpec:
         grid=WaypointGrid(lateral_offsets=tuple(net["lateral_offsets"]),
                           speed_levels=tuple(net["speed_levels"]), lookahead=net["lookahead"],
                           lookahead_mode=net.get("lookahead_mode", "fixed"),  # older: fixed
-                          on_road=bool(net.get("waypoints_on_road", False))),
+                          on_road=bool(net.get("waypoints_on_road", False)),
+                          margin=float(net.get("waypoint_margin", 0.0))),  # older: argmax
         option_hold=int(config["option_hold"]),
         stopping_rule=bool(config["stopping_rule"]),
         controller=str(config.get("controller", "paper")),  # older runs: the paper's

@@ -43,6 +43,12 @@ class WaypointGrid:
         the drivable surface is moved back onto the path (offset 0, its speed kept): the
         layer cannot aim the car off the road (with the controllers' short look-ahead an
         outer offset held a few steps does; docs/experiments.md).
+      margin: the greedy layer leaves the option's own waypoint (offset 0, factor 1:
+        `default_waypoint`) only for a candidate whose Q-value is higher by more than this
+        (in the learner's scaled reward units); 0 is the plain argmax. Learned values of
+        neighbouring waypoints differ by about their estimation noise, so the plain argmax
+        swaps the controller's command for a noisy one at every step (docs/experiments.md,
+        "Leave the controller's waypoint only for a clear gain").
     """
 
     lateral_offsets: tuple = (-1.0, -0.5, 0.0, 0.5, 1.0)
@@ -51,6 +57,7 @@ class WaypointGrid:
     relative_speed: bool = True
     lookahead_mode: str = "fixed"
     on_road: bool = False
+    margin: float = 0.0
 
     def __post_init__(self):
         if self.lookahead_mode not in LOOKAHEAD_MODES:
@@ -64,6 +71,28 @@ class WaypointGrid:
             raise ValueError(f"WaypointGrid.lookahead = {self.lookahead!r} must be > 0")
         object.__setattr__(self, "lateral_offsets", tuple(float(v) for v in self.lateral_offsets))
         object.__setattr__(self, "speed_levels", tuple(float(v) for v in self.speed_levels))
+        if not self.margin >= 0.0:
+            raise ValueError(f"WaypointGrid.margin = {self.margin!r} must be >= 0")
+        has_default = 0.0 in self.lateral_offsets and (
+            1.0 in self.speed_levels if self.relative_speed else True)
+        if self.margin > 0.0 and not (self.relative_speed and has_default):
+            raise ValueError("WaypointGrid.margin > 0 needs the option's own waypoint among "
+                             "the candidates: lateral offset 0.0 and relative speed level 1.0")
+
+
+def default_waypoint(grid: WaypointGrid) -> int:
+    """Index of the option's own waypoint (offset 0, speed factor 1) among the candidates
+    (offset-major); the grid must hold it (see `WaypointGrid.margin`)."""
+    return grid.lateral_offsets.index(0.0) * len(grid.speed_levels) + grid.speed_levels.index(1.0)
+
+
+def margin_argmax(q, default: int, margin: float):
+    """Index (int32) of the best of `q` (K,) if it beats `q[default]` by more than `margin`,
+    else `default`; with margin 0 the plain argmax (ties go to `default`)."""
+    best = jnp.argmax(q)
+    if margin == 0.0:
+        return best.astype(jnp.int32)
+    return jnp.where(q[best] - q[default] > margin, best, default).astype(jnp.int32)
 
 
 def grid_lookahead(grid: WaypointGrid, env_state, ctrl: ControllerParams | None = None):

@@ -90,6 +90,9 @@ class NetworkConfig:
         speed-dependent look-ahead (`control.waypoints.WaypointGrid`).
       waypoints_on_road: three-layer candidates that would put the ego's box off the road
         are moved back onto the option's path (`WaypointGrid.on_road`).
+      waypoint_margin: the greedy three-layer agent leaves the option's own waypoint only for
+        a candidate whose Q-value is higher by more than this (`WaypointGrid.margin`; 0: the
+        paper's argmax).
     """
 
     hidden: tuple = (128, 128)
@@ -100,9 +103,11 @@ class NetworkConfig:
     lookahead: float = 8.0
     lookahead_mode: str = "fixed"
     waypoints_on_road: bool = False
+    waypoint_margin: float = 0.0
 
     def __post_init__(self):
         o = "NetworkConfig"
+        _real(o, "waypoint_margin", self.waypoint_margin, 0.0, 100.0)
         check_choice(o, "lookahead_mode", self.lookahead_mode, LOOKAHEAD_MODES)
         check_bool(o, "waypoints_on_road", self.waypoints_on_road)
         object.__setattr__(self, "hidden", _numbers(o, "hidden", self.hidden, 1, 65536,
@@ -114,6 +119,11 @@ class NetworkConfig:
         check_int(o, "throttle_bins", self.throttle_bins, 2, 101)
         check_int(o, "steer_bins", self.steer_bins, 2, 101)
         _real(o, "lookahead", self.lookahead, 0.0, 100.0, low_open=True)
+        if self.waypoint_margin > 0.0 and not (0.0 in self.lateral_offsets
+                                               and 1.0 in self.speed_levels):
+            raise ValueError(f"{o}.waypoint_margin = {self.waypoint_margin!r} needs the "
+                             "option's own waypoint among the candidates: lateral_offsets "
+                             "holding 0.0 and speed_levels holding 1.0")
 
 
 @dataclasses.dataclass(frozen=True)
