@@ -73,11 +73,16 @@ class WaypointGrid:
         object.__setattr__(self, "speed_levels", tuple(float(v) for v in self.speed_levels))
         if not self.margin >= 0.0:
             raise ValueError(f"WaypointGrid.margin = {self.margin!r} must be >= 0")
-        has_default = 0.0 in self.lateral_offsets and (
-            1.0 in self.speed_levels if self.relative_speed else True)
-        if self.margin > 0.0 and not (self.relative_speed and has_default):
+        if self.margin > 0.0 and not (self.relative_speed and holds_default_waypoint(
+                self.lateral_offsets, self.speed_levels)):
             raise ValueError("WaypointGrid.margin > 0 needs the option's own waypoint among "
                              "the candidates: lateral offset 0.0 and relative speed level 1.0")
+
+
+def holds_default_waypoint(lateral_offsets, speed_levels) -> bool:
+    """Whether a grid of these offsets and (relative) speed levels holds the option's own
+    waypoint: offset 0.0 at factor 1.0."""
+    return 0.0 in lateral_offsets and 1.0 in speed_levels
 
 
 def default_waypoint(grid: WaypointGrid) -> int:
@@ -88,10 +93,8 @@ def default_waypoint(grid: WaypointGrid) -> int:
 
 def margin_argmax(q, default: int, margin: float):
     """Index (int32) of the best of `q` (K,) if it beats `q[default]` by more than `margin`,
-    else `default`; with margin 0 the plain argmax (ties go to `default`)."""
+    else `default` (with margin 0: the argmax, ties going to `default`)."""
     best = jnp.argmax(q)
-    if margin == 0.0:
-        return best.astype(jnp.int32)
     return jnp.where(q[best] - q[default] > margin, best, default).astype(jnp.int32)
 
 

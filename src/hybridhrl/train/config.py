@@ -27,7 +27,7 @@ from hybridhrl.agents.names import (
     PEER_AGENTS,
 )
 from hybridhrl.control.pid import CONTROLLERS
-from hybridhrl.control.waypoints import LOOKAHEAD_MODES
+from hybridhrl.control.waypoints import LOOKAHEAD_MODES, holds_default_waypoint
 from hybridhrl.env.params import OBSERVATION_MODES, default_params, param_names
 from hybridhrl.scenarios.base import SCENARIO_NAMES, canonical_name
 from hybridhrl.train.names import EXPLORATION_READINGS, PRESETS
@@ -119,8 +119,8 @@ class NetworkConfig:
         check_int(o, "throttle_bins", self.throttle_bins, 2, 101)
         check_int(o, "steer_bins", self.steer_bins, 2, 101)
         _real(o, "lookahead", self.lookahead, 0.0, 100.0, low_open=True)
-        if self.waypoint_margin > 0.0 and not (0.0 in self.lateral_offsets
-                                               and 1.0 in self.speed_levels):
+        if self.waypoint_margin > 0.0 and not holds_default_waypoint(self.lateral_offsets,
+                                                                     self.speed_levels):
             raise ValueError(f"{o}.waypoint_margin = {self.waypoint_margin!r} needs the "
                              "option's own waypoint among the candidates: lateral_offsets "
                              "holding 0.0 and speed_levels holding 1.0")
