@@ -149,8 +149,8 @@ def test_ensemble_of_copies_decides_like_the_member():
     copies = jax.tree_util.tree_map(lambda x: jnp.stack([x] * 3) if eqx.is_array(x) else x, one)
     ens = ensemble_networks(copies)
     for obs in jax.random.normal(jax.random.PRNGKey(1), (8, 24)):
-        b = greedy_option(one, obs)
-        assert b == greedy_option(ens, obs)
+        b = greedy_option(spec, one, obs, 0)
+        assert b == greedy_option(spec, ens, obs, 0)
         arch = architecture(spec)
         d1, d2 = arch.greedy(spec, one, obs, b), arch.greedy(spec, ens, obs, b)
         assert (d1.throttle, d1.steer) == (d2.throttle, d2.steer)
@@ -234,3 +234,45 @@ def test_three_layer_greedy_keeps_the_options_waypoint_within_the_margin():
     assert spec_from_config(config).grid.margin == 0.0  # a checkpoint from before the field
     config["network"]["waypoint_margin"] = 0.3
     assert spec_from_config(config).grid.margin == 0.3
+
+
+def test_greedy_behavior_layer_keeps_its_held_option_within_the_margin(scene):
+    """`AgentSpec.option_margin`: the greedy behavior layer leaves the option it held only
+    for one whose Q-value beats the held one's by more than the margin; with 0 it is the
+    argmax whatever it held. The policy's state carries the held option from step to step,
+    and a checkpoint's config gives the margin (0 for one from before the field)."""
+    import dataclasses
+
+    plain = spec("hybrid2")
+    nets = init_networks(jax.random.PRNGKey(7), plain)
+    obs = jax.random.normal(jax.random.PRNGKey(8), (64, 24))
+    q = np.asarray(jax.vmap(nets.behavior)(obs))
+    for held in (0, 1):
+        gain = q.max(axis=1) - q[:, held]
+        margin = float(np.median(gain[gain > 0]))
+        s = dataclasses.replace(plain, option_margin=margin)
+        got = np.asarray(jax.vmap(lambda o, h=held, s=s: greedy_option(s, nets, o, h))(obs))
+        np.testing.assert_array_equal(got, np.where(gain > margin, q.argmax(axis=1), held))
+        assert 0 < (got == held).sum() < len(got) and (got != held).any()
+        plain_got = jax.vmap(lambda o, h=held: greedy_option(plain, nets, o, h))(obs)
+        np.testing.assert_array_equal(np.asarray(plain_got), q.argmax(axis=1))
+    # Through the policy, in a scene: its best option beats the other by `gain`; holding the
+    # other, it keeps it under a larger margin and takes the best under a smaller one
+    # (option_hold 1: a new decision every step), and its state carries what it drove.
+    _, params, scene_obs, state = scene
+    qs = np.asarray(nets.behavior(scene_obs))
+    best, other = int(qs.argmax()), int(qs.argmin())
+    gain = float(qs[best] - qs[other])
+    assert gain > 0
+    for margin, expect in ((2.0 * gain, other), (0.5 * gain, best)):
+        pol = LearnedPolicy(nets=nets, spec=dataclasses.replace(plain, option_margin=margin))
+        out, (held, _) = pol.act(jax.random.PRNGKey(0), (jnp.int32(other), jnp.int32(0)),
+                                 scene_obs, state, params)
+        assert (int(out.option), int(held)) == (expect, expect)
+    config = {"agent": "hybrid2", "scenario": "left_turn", "observation": "paper",
+              "option_hold": 5, "stopping_rule": False,
+              "network": {"hidden": [16], "throttle_bins": 9, "steer_bins": 9,
+                          "lateral_offsets": [0.0], "speed_levels": [1.0], "lookahead": 8.0}}
+    assert spec_from_config(config).option_margin == 0.0
+    config["network"]["option_margin"] = 0.25
+    assert spec_from_config(config).option_margin == 0.25

@@ -127,7 +127,8 @@ def test_paper_lambda_departs_from_paper_only_where_it_measured_better():
     gs3, gs2 = (load_preset("paper-lambda", "go_straight", a) for a in ("hybrid3", "hybrid2"))
     assert (gs3.observation, gs2.observation) == ("task_lanes", "paper")
     assert gs3.network.waypoints_on_road and gs3.network.lookahead_mode == "controller"
-    assert (gs3.network.waypoint_margin, gs2.network.waypoint_margin) == (0.2, 0.0)
+    assert (gs3.network.waypoint_margin, gs2.network.waypoint_margin) == (0.5, 0.0)
+    assert (gs3.network.option_margin, gs2.network.option_margin) == (0.25, 0.0)
     assert (gs3.option_sequence, gs3.option_lambda) == (8, 0.9)
     lt2, lt3 = (load_preset("paper-lambda", "left_turn", a) for a in ("hybrid2", "hybrid3"))
     assert (lt2.observation, lt3.observation) == ("conflict_time", "paper")
@@ -177,3 +178,6 @@ def test_a_waypoint_margin_needs_the_options_own_waypoint():
         NetworkConfig(waypoint_margin=0.3, lateral_offsets=(-1.0, 1.0))
     with pytest.raises(ValueError, match="NetworkConfig.waypoint_margin"):
         NetworkConfig(waypoint_margin=-0.1)
+    assert NetworkConfig(option_margin=0.25).option_margin == 0.25  # any option set holds it
+    with pytest.raises(ValueError, match="NetworkConfig.option_margin"):
+        NetworkConfig(option_margin=-0.1)

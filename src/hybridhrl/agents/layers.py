@@ -64,7 +64,8 @@ class LayerPair(eqx.Module):
         held, left, rule_state = policy_state
         learned, spec, ctrl = self.learned, self.learned.spec, self.learned.controllers
         if self.keep == "behavior":
-            option, left, _ = hold_option(spec, held, left, greedy_option(learned.nets, obs))
+            option, left, _ = hold_option(spec, held, left,
+                                          greedy_option(spec, learned.nets, obs, held))
             action = option_action(spec.scenario, option, env_state, env_params, ctrl)
             return make_output(action, option), (option, left, rule_state)
         out, rule_state = self.rule.act(key, rule_state, obs, env_state, env_params)

@@ -63,6 +63,7 @@ def spec_from_config(config: dict) -> AgentSpec:
                           on_road=bool(net.get("waypoints_on_road", False)),
                           margin=float(net.get("waypoint_margin", 0.0))),  # older: argmax
         option_hold=int(config["option_hold"]),
+        option_margin=float(net.get("option_margin", 0.0)),  # older runs: the argmax
         stopping_rule=bool(config["stopping_rule"]),
         controller=str(config.get("controller", "paper")),  # older runs: the paper's
     )
@@ -95,7 +96,8 @@ class LearnedPolicy(eqx.Module):
         arch = architecture(self.spec)
         held, left = policy_state
         if arch.has_options:
-            option, left, _ = hold_option(self.spec, held, left, greedy_option(self.nets, obs))
+            option, left, _ = hold_option(self.spec, held, left,
+                                          greedy_option(self.spec, self.nets, obs, held))
             held = option
         else:
             option = i32(NO_OPTION)

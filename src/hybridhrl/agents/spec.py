@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from hybridhrl.agents.names import ARCHITECTURES
 from hybridhrl.control.options import NUM_OPTIONS
 from hybridhrl.control.pid import CONTROLLERS, ControllerParams
-from hybridhrl.control.waypoints import WaypointGrid, num_waypoints
+from hybridhrl.control.waypoints import WaypointGrid, margin_argmax, num_waypoints
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,6 +31,9 @@ class AgentSpec:
       throttle_bins, steer_bins: evenly spaced control values in [-1, 1] (two-layer, DDQN).
       grid: the three-layer waypoint grid.
       option_hold: N, steps a behavior option is held (N-step option return, paper eq. 4).
+      option_margin: at each new decision the greedy behavior layer leaves the option it
+        held for another only if that one's Q-value is higher by more than this (0: the
+        paper's argmax; `greedy_option`).
       stopping_rule: two-layer only: under the conservative option the learned throttle is
         capped by that option's controller, so WAIT holds at its stopping point.
       controller: the controller setting the agent drives with (`control.pid.CONTROLLERS`):
@@ -48,6 +51,7 @@ class AgentSpec:
     steer_bins: int = 9
     grid: WaypointGrid = WaypointGrid()
     option_hold: int = 1
+    option_margin: float = 0.0
     stopping_rule: bool = False
     controller: str = "paper"
 
@@ -101,16 +105,20 @@ def epsilon_greedy(key, greedy_index, num_actions: int, epsilon):
     return jnp.where(jax.random.uniform(k_coin) < epsilon, rand, greedy_index).astype(jnp.int32)
 
 
-def greedy_option(nets, obs):
-    """The behavior layer's greedy option (int32)."""
-    return i32(jnp.argmax(nets.behavior(obs)))
+def greedy_option(spec: AgentSpec, nets, obs, held):
+    """The behavior layer's greedy option (int32): the argmax of its Q-values, or with
+    `spec.option_margin` > 0 the `held` option unless another beats it by more than that."""
+    q = nets.behavior(obs)
+    if spec.option_margin > 0.0:
+        return margin_argmax(q, held, spec.option_margin)
+    return i32(jnp.argmax(q))
 
 
 def option_epsilon_decision(arch, spec: AgentSpec, nets, obs, held, left, keys, epsilon):
     """Epsilon-greedy choice of an architecture with options: the option (with probability
     epsilon a random one, `keys[0]`), held for N steps, then its lower layers, each
     epsilon-greedy (`arch.epsilon_low` with `keys[1:]`). Returns (Decision, held, left, new)."""
-    fresh = epsilon_greedy(keys[0], greedy_option(nets, obs), NUM_OPTIONS, epsilon)
+    fresh = epsilon_greedy(keys[0], greedy_option(spec, nets, obs, held), NUM_OPTIONS, epsilon)
     option, left, new = hold_option(spec, held, left, fresh)
     d = arch.epsilon_low(spec, arch.greedy(spec, nets, obs, option), keys[1:], epsilon)
     return d, option, left, new

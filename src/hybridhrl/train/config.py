@@ -93,6 +93,8 @@ class NetworkConfig:
       waypoint_margin: the greedy three-layer agent leaves the option's own waypoint only for
         a candidate whose Q-value is higher by more than this (`WaypointGrid.margin`; 0: the
         paper's argmax).
+      option_margin: the greedy behavior layer leaves the option it holds only for one whose
+        Q-value is higher by more than this (`AgentSpec.option_margin`; 0: the argmax).
     """
 
     hidden: tuple = (128, 128)
@@ -104,10 +106,12 @@ class NetworkConfig:
     lookahead_mode: str = "fixed"
     waypoints_on_road: bool = False
     waypoint_margin: float = 0.0
+    option_margin: float = 0.0
 
     def __post_init__(self):
         o = "NetworkConfig"
         _real(o, "waypoint_margin", self.waypoint_margin, 0.0, 100.0)
+        _real(o, "option_margin", self.option_margin, 0.0, 100.0)
         check_choice(o, "lookahead_mode", self.lookahead_mode, LOOKAHEAD_MODES)
         check_bool(o, "waypoints_on_road", self.waypoints_on_road)
         object.__setattr__(self, "hidden", _numbers(o, "hidden", self.hidden, 1, 65536,

@@ -245,7 +245,7 @@ def make_train(config: TrainConfig) -> TrainProgram:
             d, held, left, new = arch.epsilon_decision(spec, nets, obs, held, left,
                                                        (k_eg1, k_eg2, k_eg3), eps)
             return d, held, left, new, rule_state
-        fresh_g = greedy_option(nets, obs)
+        fresh_g = greedy_option(spec, nets, obs, held)
         use_rule, noisy = ex.heuristic_mix(k_mix, explore, epsilon, e.reading)
         th = _select(ex.perturb_thresholds(k_th, thresholds, e.threshold_noise), thresholds,
                      noisy)
@@ -304,7 +304,9 @@ def make_train(config: TrainConfig) -> TrainProgram:
         fresh_rule = jax.vmap(lambda kk: rule().init(kk, None, None, None))(env_keys)
         slots = Slots(
             env_state=env_state, obs=obs,
-            held=held, left=jnp.where(done, 0, left),
+            # A new episode starts holding the conservative option, as the greedy policy
+            # does (`LearnedPolicy.init`): the option margin compares with it.
+            held=jnp.where(done, 0, held), left=jnp.where(done, 0, left),
             rule_state=_select(fresh_rule, rule_state, done),
             explore=jnp.where(done, new_explore, slots.explore),
             ep_return=jnp.where(done, 0.0, ep_return),
