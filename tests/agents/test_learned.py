@@ -253,7 +253,7 @@ def test_greedy_behavior_layer_keeps_its_held_option_within_the_margin(scene):
         s = dataclasses.replace(plain, option_margin=margin)
         got = np.asarray(jax.vmap(lambda o, h=held, s=s: greedy_option(s, nets, o, h))(obs))
         np.testing.assert_array_equal(got, np.where(gain > margin, q.argmax(axis=1), held))
-        assert 0 < (got == held).sum() < len(got) and (got != held).any()
+        assert 0 < (got == held).sum() < len(got)  # some states keep it, some leave it
         plain_got = jax.vmap(lambda o, h=held: greedy_option(plain, nets, o, h))(obs)
         np.testing.assert_array_equal(np.asarray(plain_got), q.argmax(axis=1))
     # Through the policy, in a scene: its best option beats the other by `gain`; holding the
