@@ -3,15 +3,15 @@
 A causal reference between the rule (no model) and the oracle (hindsight). It sees every car's
 position, speed and acceleration, but not who drives it; it knows the world's priors over
 drivers and arrivals. At each decision (every `decision_every` steps, 0.5 s) until it has
-committed, it samples `futures` futures of `horizon` seconds from the present kinematic state
-of every car, each with every background driver's hidden traits redrawn from the priors
-(`sim.traffic.redraw_hidden`: headway, gaps, acceleration, reaction time, braking cap, late
-yielding; the desired speed read from the speed and acceleration the car shows) and fresh
-future arrivals (each future steps the world with keys of its own). In each it drives the
-proactive plan with the options' own controllers (`control.options.option_action`, held
-inside nuPlan's comfort bounds: `COMFORT_CONTROLLER`); a future *fails* when the ego collides,
-leaves the road or makes a car brake harder than `EnvParams.hard_brake`. All futures of a
-decision are one batched call.
+committed, it samples `futures` futures (16 on the left turn, 8 on go straight) of `horizon`
+seconds from the present kinematic state of every car, each with every background driver's
+hidden traits redrawn from the priors (`sim.traffic.redraw_hidden`: headway, gaps,
+acceleration, reaction time, braking cap, late yielding; the desired speed read from the speed
+and acceleration the car shows) and fresh future arrivals (each future steps the world with
+keys of its own). In each it drives the proactive plan with the options' own controllers
+(`control.options.option_action`, held inside nuPlan's comfort bounds: `COMFORT_CONTROLLER`); a
+future *fails* when the ego collides, leaves the road or makes a car brake harder than
+`EnvParams.hard_brake`. All futures of a decision are one batched call.
 
 The plan family is "wait j decisions, then commit" for j = 0, 1, ...; it takes the earliest
 plan whose estimated risk (the share of failing futures) is at most `risk_bound`, else waits.
@@ -23,6 +23,12 @@ plan acts now exactly when plan j = 0 does: so each decision scores j = 0 only.
                `lane_blocked`: a car slower than 1 m/s within 40 m) hold back `hold_gap`
                metres behind it (room to steer out) until changing lanes now is safe enough,
                then LANE_CHANGE, held until centred in the target lane, then FOLLOW there.
+
+Left turn: while it waits, a stop its rate-limited controller can no longer make (the car
+starts fast a few metres before the stop line: braking that grows at 3 m/s^3 needs more road
+than there is, `ramp_stop_distance`) is braked at the constant deceleration that ends at WAIT's
+stopping point, harder than comfort, until the car stands or commits; otherwise WAIT would
+skip the stopping point it cannot reach and roll into the conflict zone uncommitted.
 
 It reads the privileged `env_state` (as the rule does), and needs a world it can sample: the
 JAX simulator, not SUMO.
@@ -40,9 +46,16 @@ import jax.numpy as jnp
 from hybridhrl._checks import check_range
 from hybridhrl.agents.base import make_output
 from hybridhrl.agents.rule import RuleThresholds, lane_blocked, lane_change_done
-from hybridhrl.control.options import CONSERVATIVE, PROACTIVE, check_scenario, option_action
-from hybridhrl.control.pid import CONTROLLERS, ControllerParams
+from hybridhrl.control.options import (
+    CONSERVATIVE,
+    PROACTIVE,
+    check_scenario,
+    option_action,
+    wait_stop_gap,
+)
+from hybridhrl.control.pid import CONTROLLERS, ControllerParams, accel_to_throttle
 from hybridhrl.env.env import IntersectionEnv
+from hybridhrl.scenarios.base import layout_of
 from hybridhrl.sim.traffic import redraw_hidden
 
 # The options' controllers, held inside nuPlan's comfort bounds (evaluate.comfort): the
@@ -52,6 +65,21 @@ from hybridhrl.sim.traffic import redraw_hidden
 # the setting the planner's committed figures were measured with.
 COMFORT_CONTROLLER = ControllerParams(accel_limit=CONTROLLERS["comfort"].accel_limit,
                                       jerk_limit=CONTROLLERS["comfort"].jerk_limit)
+
+
+def ramp_stop_distance(speed, accel, jerk):
+    """Distance [m] a car at `speed` [m/s] and acceleration `accel` [m/s^2] needs to stop when
+    its braking grows at `jerk` [m/s^3] from min(accel, 0) until it stands (closed form)."""
+    a0 = jnp.minimum(accel, 0.0)
+    t = (a0 + jnp.sqrt(a0**2 + 2.0 * jerk * speed)) / jerk
+    return speed * t + 0.5 * a0 * t**2 - jerk * t**3 / 6.0
+
+
+# Futures per decision. With 8 on the left turn a go whose futures fail 15-20 % of the time
+# passes all 8 at a decision with a chance of 17-27 %, and the planner asks again every 0.5 s:
+# 16 halved the left turn's forced brakes (docs/experiments.md, "Look-ahead planner"); go
+# straight decides once, behind a blocker, and is at 98.8 % safe with 8.
+DEFAULT_FUTURES = {"left_turn": 16, "go_straight": 8}
 
 
 class LookaheadParams(eqx.Module):
@@ -70,6 +98,7 @@ class LookaheadState(eqx.Module):
 
     committed: jnp.ndarray  # bool, the proactive plan was taken (GO / a lane change)
     changing: jnp.ndarray  # bool, go straight: the lane change is still under way
+    stopping: jnp.ndarray  # bool, left turn: braking to WAIT's stopping point past comfort
 
 
 class LookaheadPlanner(eqx.Module):
@@ -79,16 +108,17 @@ class LookaheadPlanner(eqx.Module):
     scenario_name: str = eqx.field(static=True)
     params: LookaheadParams
     ctrl: ControllerParams
-    futures: int = eqx.field(static=True)  # M sampled futures per decision
+    futures: int = eqx.field(static=True)  # M sampled futures per decision (DEFAULT_FUTURES)
     horizon_steps: int = eqx.field(static=True)  # H, the length of a future [steps]
     decision_every: int = eqx.field(static=True)  # [steps] between decisions
     name: str = eqx.field(static=True, default="lookahead")
     samples_world: ClassVar[bool] = True  # it steps the JAX world: no SUMO backend
 
     def __init__(self, scenario_name: str, params: LookaheadParams | None = None, *,
-                 futures: int = 8, horizon: float = 10.0, decision_every: int = 5,
+                 futures: int | None = None, horizon: float = 10.0, decision_every: int = 5,
                  dt: float = 0.1, ctrl: ControllerParams | None = None):
         self.scenario_name = check_scenario(scenario_name)
+        futures = DEFAULT_FUTURES[self.scenario_name] if futures is None else futures
         self.params = LookaheadParams() if params is None else params
         self.ctrl = COMFORT_CONTROLLER if ctrl is None else ctrl
         check_range("LookaheadPlanner", "futures", futures, 1, 1024)
@@ -100,7 +130,8 @@ class LookaheadPlanner(eqx.Module):
 
     def init(self, key, obs, env_state, env_params) -> LookaheadState:
         del key, obs, env_state, env_params
-        return LookaheadState(committed=jnp.array(False), changing=jnp.array(False))
+        return LookaheadState(committed=jnp.array(False), changing=jnp.array(False),
+                              stopping=jnp.array(False))
 
     # ------------------------------------------------------------------ futures
     def _proactive_fails(self, key, env_state, env_params):
@@ -147,8 +178,18 @@ class LookaheadPlanner(eqx.Module):
         del obs
         safe = self.risk(key, env_state, env_params) <= self.params.risk_bound
         go = (~policy_state.committed & self._needs_change(env_state, env_params) & safe)
-        return LookaheadState(committed=policy_state.committed | go,
-                              changing=policy_state.changing | go)
+        return dataclasses.replace(policy_state, committed=policy_state.committed | go,
+                                   changing=policy_state.changing | go)
+
+    def _stopping(self, s: LookaheadState, env_state, env_params):
+        """Whether the car, waiting, must stop at WAIT's stopping point harder than its
+        rate-limited controller can (latched until it stands or commits), and the constant
+        deceleration [m/s^2] that stops it there."""
+        ego = env_state.ego
+        gap, usable = wait_stop_gap(layout_of(env_params), ego, env_params)
+        late = ramp_stop_distance(ego.speed, ego.accel, self.ctrl.jerk_limit) > gap
+        stopping = ~s.committed & (ego.speed > 0.1) & usable & (s.stopping | late)
+        return stopping, ego.speed**2 / (2.0 * jnp.maximum(gap, 0.05))
 
     def act(self, key, policy_state: LookaheadState, obs, env_state, env_params):
         del key, obs
@@ -157,7 +198,11 @@ class LookaheadPlanner(eqx.Module):
             option = jnp.where(s.committed, PROACTIVE, CONSERVATIVE).astype(jnp.int32)
             action = option_action(self.scenario_name, option, env_state, env_params,
                                    self.ctrl)
-            return make_output(action, option), s
+            stopping, decel = self._stopping(s, env_state, env_params)
+            brake = accel_to_throttle(-decel, env_params.ego)
+            action = action.at[0].set(jnp.where(stopping, jnp.minimum(action[0], brake),
+                                                action[0]))
+            return make_output(action, option), dataclasses.replace(s, stopping=stopping)
         changing = s.changing & ~lane_change_done(env_state, env_params)
         option = jnp.where(changing, PROACTIVE, CONSERVATIVE).astype(jnp.int32)
         holding = ~s.committed & self._needs_change(env_state, env_params)
