@@ -25,6 +25,7 @@ from hybridhrl.train.loop import make_train, seed_keys
 
 PIN = Path(__file__).parent / "data" / "smoke_training.json"
 CHUNKS = 2
+Q_STATS = ("qabs_", "qmax_", "td_")  # diagnostics of `train.logs`, compared to 1e-6
 
 
 def fingerprint() -> dict:
@@ -52,9 +53,14 @@ def test_smoke_training_gives_the_pinned_metrics_and_networks():
     assert got["steps"] == want["steps"] and got["updates"] == want["updates"]
     for i, (g, w) in enumerate(zip(got["chunks"], want["chunks"], strict=True)):
         # Metrics added after the pin was written (diagnostics) are not results: the pinned
-        # ones must all be there and equal.
-        assert {k: g.get(k) for k in w} == w, \
-            f"chunk {i}: " + ", ".join(k for k in w if g.get(k) != w[k])
+        # ones must all be there and equal. The Q statistics are means over a batch whose
+        # summation order XLA chooses for the host's vector width: an AVX2 host and an
+        # AVX-512 host differ in their last bit (the networks' bytes and every result do not).
+        exact = {k: v for k, v in w.items() if not k.startswith(Q_STATS)}
+        assert {k: g.get(k) for k in exact} == exact, \
+            f"chunk {i}: " + ", ".join(k for k in exact if g.get(k) != w[k])
+        for k in set(w) - set(exact):
+            np.testing.assert_allclose(g[k], w[k], rtol=1e-6, err_msg=f"chunk {i}: {k}")
     assert got["nets_sha256"] == want["nets_sha256"]
 
 
