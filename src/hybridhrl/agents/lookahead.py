@@ -53,7 +53,7 @@ from hybridhrl.control.options import (
     option_action,
     wait_stop_gap,
 )
-from hybridhrl.control.pid import CONTROLLERS, ControllerParams, accel_to_throttle
+from hybridhrl.control.pid import CONTROLLERS, STOP_SPEED, ControllerParams, accel_to_throttle
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.scenarios.base import layout_of
 from hybridhrl.sim.traffic import redraw_hidden
@@ -188,7 +188,7 @@ class LookaheadPlanner(eqx.Module):
         ego = env_state.ego
         gap, usable = wait_stop_gap(layout_of(env_params), ego, env_params)
         late = ramp_stop_distance(ego.speed, ego.accel, self.ctrl.jerk_limit) > gap
-        stopping = ~s.committed & (ego.speed > 0.1) & usable & (s.stopping | late)
+        stopping = ~s.committed & (ego.speed > STOP_SPEED) & usable & (s.stopping | late)
         return stopping, ego.speed**2 / (2.0 * jnp.maximum(gap, 0.05))
 
     def act(self, key, policy_state: LookaheadState, obs, env_state, env_params):
