@@ -21,11 +21,12 @@ import jax
 import numpy as np
 
 from hybridhrl.train.config import load_preset
-from hybridhrl.train.loop import make_train, seed_keys
+from hybridhrl.train.loop import LEARNING_STATS, make_train, seed_keys
 
 PIN = Path(__file__).parent / "data" / "smoke_training.json"
 CHUNKS = 2
-Q_STATS = ("qabs_", "qmax_", "td_")  # diagnostics of `train.logs`, compared to 1e-6
+# The Q statistics among the learning statistics (not the losses): compared to 1e-6.
+Q_STATS = tuple(p for p in LEARNING_STATS if p != "loss")
 
 
 def fingerprint() -> dict:
