@@ -19,7 +19,14 @@ from hybridhrl.agents.learned import (
     spec_from_config,
 )
 from hybridhrl.agents.networks import bin_values
-from hybridhrl.agents.spec import AgentSpec, Decision, greedy_option, hold_option
+from hybridhrl.agents.spec import (
+    AgentSpec,
+    Decision,
+    allowed_options,
+    greedy_option,
+    hold_option,
+    mask_options,
+)
 from hybridhrl.env import IntersectionEnv
 
 
@@ -85,6 +92,31 @@ def test_option_hold():
         held = opt
         seen.append((int(opt), bool(new)))
     assert seen == [(1, True), (1, False), (1, False), (0, True), (0, False), (0, False)]
+
+
+@pytest.mark.parametrize("commit", [False, True])
+def test_a_committed_go_is_never_left(commit):
+    """With `commit` a WAIT chosen after GO is ignored (each N steps still count as a new
+    decision); WAIT -> GO is free either way."""
+    s = spec("hybrid2", option_hold=2, commit=commit)
+    held, left = jnp.int32(0), jnp.int32(0)
+    seen = []
+    for fresh in [0, 0, 1, 1, 0, 0, 0]:
+        held, left, new = hold_option(s, held, left, jnp.int32(fresh))
+        seen.append((int(held), bool(new)))
+    after_go = [1, 1] if commit else [0, 0]
+    assert seen == [(0, True), (0, False), (1, True), (1, False), (after_go[0], True),
+                    (after_go[1], False), (1 if commit else 0, True)]
+
+
+def test_after_go_only_go_may_be_chosen_under_commit():
+    free, committed = spec("hybrid2"), spec("hybrid2", commit=True)
+    options = jnp.array([0, 1])
+    assert allowed_options(free, options).tolist() == [[True, True], [True, True]]
+    assert allowed_options(committed, options).tolist() == [[True, True], [False, True]]
+    q = jnp.array([[5.0, 1.0], [5.0, 1.0]])
+    assert jnp.argmax(mask_options(committed, q, options), axis=-1).tolist() == [0, 1]
+    assert jnp.argmax(mask_options(free, q, options), axis=-1).tolist() == [0, 0]
 
 
 def test_harness_rollout_replays_step_by_step(scene):

@@ -181,3 +181,11 @@ def test_a_waypoint_margin_needs_the_options_own_waypoint():
     assert NetworkConfig(option_margin=0.25).option_margin == 0.25  # any option set holds it
     with pytest.raises(ValueError, match="NetworkConfig.option_margin"):
         NetworkConfig(option_margin=-0.1)
+
+
+def test_commit_is_a_left_turn_boolean():
+    assert TrainConfig(network={"commit": True}).network.commit
+    with pytest.raises(ValueError, match="network.commit = true applies to the left turn"):
+        TrainConfig(scenario="go_straight", network={"commit": True})
+    with pytest.raises(ValueError, match="NetworkConfig.commit"):
+        TrainConfig(network={"commit": "yes"})

@@ -325,3 +325,24 @@ def test_loss_layer_statistics_and_chunk_reduction():
     assert float(reduce_chunk("qabs_t", v)) == 2.0 and float(reduce_chunk("loss_t", v)) == 2.0
     assert float(reduce_chunk("td_t", v)) == 2.0
     assert float(reduce_chunk("episodes", v)) == 6.0  # counts are summed
+
+
+def test_under_commit_no_episode_goes_back_from_go_to_wait():
+    """The loop acts through `hold_option`: with `network.commit`, along each env's stored
+    steps no episode's option falls from GO (1) to WAIT (0); a step continues the episode
+    where its state is the previous step's next state."""
+    from tests.train.conftest import tiny_config
+
+    steps, envs = 60, 4
+    program = make_train(tiny_config(scenario="left_turn", num_seeds=1, num_envs=envs,
+                                     total_steps=steps, chunk_steps=steps,
+                                     replay_capacity=steps * envs, network={"hidden": (8,),
+                                                                            "commit": True}))
+    s, _ = program.chunk(program.init(seed_keys(5, 1)))
+    data = s.replay.data
+    option = np.asarray(data.option)[0].reshape(steps, envs)
+    obs = np.asarray(data.obs)[0].reshape(steps, envs, -1)
+    next_obs = np.asarray(data.next_obs)[0].reshape(steps, envs, -1)
+    same_episode = np.all(obs[1:] == next_obs[:-1], axis=-1)
+    assert (same_episode & (option[:-1] == 1)).sum() > 10  # GO held on, not vacuous
+    assert not np.any(same_episode & (option[:-1] == 1) & (option[1:] == 0))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from hybridhrl.train.losses import (
@@ -58,7 +59,6 @@ def test_n_step_return():
 
 
 def test_large_margin_loss_against_hand_computed_values():
-    import numpy as np
 
     from hybridhrl.train.losses import large_margin_loss
 
@@ -110,3 +110,17 @@ def test_q_lambda_learning_with_lambda_0_is_double_q_learning_per_transition():
     v1 = q_val[0, 1, jnp.argmax(q_sel[0, 1])]
     expect = r[0, 0] + 0.9 * (r[0, 1] + 0.9 * v1) - q[0, 0, a[0, 0]]
     assert float(run[0, 0]) == pytest.approx(float(expect), rel=1e-5)
+
+
+def test_a_committed_go_bootstraps_on_go_whatever_wait_is_worth():
+    """Under `commit` the Double DQN target after GO selects GO at s' (the mask), and is
+    evaluated by the target network there: Y = r + d Q'(s', GO), by hand."""
+    from hybridhrl.agents.spec import AgentSpec, mask_options
+
+    spec = AgentSpec("hybrid2", "left_turn", obs_size=24, commit=True)
+    selector = jnp.array([[9.0, 1.0], [9.0, 1.0]])  # online Q at s': WAIT looks better
+    value = jnp.array([[4.0, 2.0], [4.0, 2.0]])  # target network's Q at s'
+    option = jnp.array([0, 1])  # WAIT, then GO taken at s
+    y = double_q_target(jnp.array([0.5, 0.5]), jnp.array([0.9, 0.9]), value,
+                        mask_options(spec, selector, option))
+    np.testing.assert_allclose(y, [0.5 + 0.9 * 4.0, 0.5 + 0.9 * 2.0])

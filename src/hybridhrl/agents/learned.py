@@ -64,6 +64,7 @@ def spec_from_config(config: dict) -> AgentSpec:
                           margin=float(net.get("waypoint_margin", 0.0))),  # older: argmax
         option_hold=int(config["option_hold"]),
         option_margin=float(net.get("option_margin", 0.0)),  # older runs: the argmax
+        commit=bool(net.get("commit", False)),  # older runs: GO may be left
         stopping_rule=bool(config["stopping_rule"]),
         controller=str(config.get("controller", "paper")),  # older runs: the paper's
     )

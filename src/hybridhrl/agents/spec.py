@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from hybridhrl.agents.names import ARCHITECTURES
-from hybridhrl.control.options import NUM_OPTIONS
+from hybridhrl.control.options import NUM_OPTIONS, PROACTIVE
 from hybridhrl.control.pid import CONTROLLERS, ControllerParams
 from hybridhrl.control.waypoints import WaypointGrid, margin_argmax, num_waypoints
 
@@ -34,6 +34,10 @@ class AgentSpec:
       option_margin: at each new decision the greedy behavior layer leaves the option it
         held for another only if that one's Q-value is higher by more than this (0: the
         paper's argmax; `greedy_option`).
+      commit: the proactive option (GO), once chosen, is held to the end of the episode: the
+        behavior decision becomes one of when to commit (`hold_option`), and every target
+        that bootstraps on the behavior layer's choice at s' takes GO there after GO
+        (`allowed_options`). Left turn only.
       stopping_rule: two-layer only: under the conservative option the learned throttle is
         capped by that option's controller, so WAIT holds at its stopping point.
       controller: the controller setting the agent drives with (`control.pid.CONTROLLERS`):
@@ -52,6 +56,7 @@ class AgentSpec:
     grid: WaypointGrid = WaypointGrid()
     option_hold: int = 1
     option_margin: float = 0.0
+    commit: bool = False
     stopping_rule: bool = False
     controller: str = "paper"
 
@@ -91,11 +96,28 @@ def i32(x):
 
 
 def hold_option(spec: AgentSpec, held, left, fresh):
-    """Apply the N-step option hold: (option to use, steps left after this step, new?)."""
+    """Apply the N-step option hold: (option to use, steps left after this step, new?).
+    With `spec.commit` a held GO stays (a new decision is still counted every N steps)."""
     new = left <= 0
-    option = jnp.where(new, fresh, held)
+    locked = spec.commit & (held == PROACTIVE)
+    option = jnp.where(new & ~locked, fresh, held)
     left = jnp.where(new, spec.option_hold, left) - 1
     return i32(option), i32(left), new
+
+
+def allowed_options(spec: AgentSpec, option):
+    """Which options the behavior layer may choose after `option` (int, shape (...)): all,
+    or with `spec.commit` only GO after GO. Bool, shape (..., NUM_OPTIONS)."""
+    option = jnp.asarray(option)
+    free = jnp.ones(option.shape + (NUM_OPTIONS,), bool)
+    if not spec.commit:
+        return free
+    return free & ((option != PROACTIVE)[..., None] | (jnp.arange(NUM_OPTIONS) == PROACTIVE))
+
+
+def mask_options(spec: AgentSpec, q, option):
+    """Behavior Q-values (..., NUM_OPTIONS) with the options `option` rules out at -inf."""
+    return jnp.where(allowed_options(spec, option), q, -jnp.inf)
 
 
 def epsilon_greedy(key, greedy_index, num_actions: int, epsilon):

@@ -95,6 +95,8 @@ class NetworkConfig:
         paper's argmax).
       option_margin: the greedy behavior layer leaves the option it holds only for one whose
         Q-value is higher by more than this (`AgentSpec.option_margin`; 0: the argmax).
+      commit: left turn only: GO, once chosen, is held to the end of the episode (the
+        look-ahead planner's plan family, wait then commit; `AgentSpec.commit`).
     """
 
     hidden: tuple = (128, 128)
@@ -107,9 +109,11 @@ class NetworkConfig:
     waypoints_on_road: bool = False
     waypoint_margin: float = 0.0
     option_margin: float = 0.0
+    commit: bool = False
 
     def __post_init__(self):
         o = "NetworkConfig"
+        check_bool(o, "commit", self.commit)
         _real(o, "waypoint_margin", self.waypoint_margin, 0.0, 100.0)
         _real(o, "option_margin", self.option_margin, 0.0, 100.0)
         check_choice(o, "lookahead_mode", self.lookahead_mode, LOOKAHEAD_MODES)
@@ -328,6 +332,9 @@ class TrainConfig:
                              'EnvParams fields, e.g. {"density": 30}')
         object.__setattr__(self, "env_overrides", dict(self.env_overrides))
         self.env_params()  # ValueError naming the EnvParams field for a bad override
+        if self.network.commit and self.scenario != "left_turn":
+            raise ValueError(f"{o}.network.commit = true applies to the left turn only (go "
+                             "straight must leave its lane change for FOLLOW)")
 
     def env_params(self):
         """The training world's `EnvParams`: the scenario's defaults with `env_overrides`

@@ -24,6 +24,8 @@ Targets (per network, each with its own reward, paper eq. 3-4):
   throttle    Y^t = r^t + gamma (1 - term) Q^t'(s', b', argmax Q^t(s', b')), with b' the
                     online greedy option at s', also while an option is held (likewise
                     steering; three-layer trajectory with r^p)
+  commit      (left turn, `network.commit`) after GO every argmax over options above is
+              GO's: a committed GO is never left
   flat DDQN   Y   = r + gamma (1 - term) Q'(s', argmax Q(s'))
 Truncation (reaching max_steps) is not termination: its target bootstraps.
 
@@ -45,7 +47,13 @@ import optax
 
 from hybridhrl.agents.learned import LearnedPolicy, architecture, init_networks, spec_from_config
 from hybridhrl.agents.rule import RulePolicy, RuleThresholds, tuned_thresholds
-from hybridhrl.agents.spec import AgentSpec, ExplorationNoise, greedy_option, hold_option
+from hybridhrl.agents.spec import (
+    AgentSpec,
+    ExplorationNoise,
+    greedy_option,
+    hold_option,
+    mask_options,
+)
 from hybridhrl.control.pid import ControllerParams
 from hybridhrl.env import AutoReset, IntersectionEnv, default_params
 from hybridhrl.env.params import EnvParams
@@ -335,13 +343,15 @@ def make_train(config: TrainConfig) -> TrainProgram:
             q_b = jax.vmap(nets.behavior)(ob.obs)
             td_b = double_q_learning(q_b, ob.option, ob.reward, ob.discount,
                                      jax.vmap(target.behavior)(ob.next_obs),
-                                     jax.vmap(nets.behavior)(ob.next_obs))
+                                     mask_options(spec, jax.vmap(nets.behavior)(ob.next_obs),
+                                                  ob.option))
             return q_b, td_b, None
         ob, valid = ob
         q = runs_of(nets.behavior, ob.obs)
         s2 = ob.next_obs
         td = q_lambda_learning(q, ob.option, ob.reward, ob.discount,
-                               runs_of(target.behavior, s2), runs_of(nets.behavior, s2),
+                               runs_of(target.behavior, s2),
+                               mask_options(spec, runs_of(nets.behavior, s2), ob.option),
                                valid, c.option_lambda)
         return flat(q), flat(td), flat(valid).astype(jnp.float32)
 
@@ -360,8 +370,9 @@ def make_train(config: TrainConfig) -> TrainProgram:
             # The lower layers bootstrap under the option the behavior layer would pick at s'
             # (the held option instead measured worse: docs/experiments.md, The learner's
             # hypotheses, measured).
-            b_next = jax.lax.stop_gradient(jnp.argmax(jax.vmap(nets.behavior)(s2), axis=-1))
             b = batch.option
+            q_next = mask_options(spec, jax.vmap(nets.behavior)(s2), b)
+            b_next = jax.lax.stop_gradient(jnp.argmax(q_next, axis=-1))
         for layer in arch.layers:
             net, tgt = getattr(nets, layer.net), getattr(target, layer.net)
             now, nxt = ((s, b), (s2, b_next)) if layer.conditioned else ((s,), (s2,))
