@@ -59,7 +59,6 @@ def test_n_step_return():
 
 
 def test_large_margin_loss_against_hand_computed_values():
-
     from hybridhrl.train.losses import large_margin_loss
 
     q = jnp.array([[1.0, 2.0, 0.5], [3.0, 0.0, 0.0], [1.0, 1.5, 0.0]])

@@ -109,14 +109,16 @@ def allowed_options(spec: AgentSpec, option):
     """Which options the behavior layer may choose after `option` (int, shape (...)): all,
     or with `spec.commit` only GO after GO. Bool, shape (..., NUM_OPTIONS)."""
     option = jnp.asarray(option)
-    free = jnp.ones(option.shape + (NUM_OPTIONS,), bool)
     if not spec.commit:
-        return free
-    return free & ((option != PROACTIVE)[..., None] | (jnp.arange(NUM_OPTIONS) == PROACTIVE))
+        return jnp.ones(option.shape + (NUM_OPTIONS,), bool)
+    return (option != PROACTIVE)[..., None] | (jnp.arange(NUM_OPTIONS) == PROACTIVE)
 
 
 def mask_options(spec: AgentSpec, q, option):
-    """Behavior Q-values (..., NUM_OPTIONS) with the options `option` rules out at -inf."""
+    """Behavior Q-values (..., NUM_OPTIONS) with the options `option` rules out at -inf
+    (`q` itself without `spec.commit`: nothing is added to the update)."""
+    if not spec.commit:
+        return q
     return jnp.where(allowed_options(spec, option), q, -jnp.inf)
 
 
