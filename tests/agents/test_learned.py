@@ -117,6 +117,10 @@ def test_after_go_only_go_may_be_chosen_under_commit():
     q = jnp.array([[5.0, 1.0], [5.0, 1.0]])
     assert jnp.argmax(mask_options(committed, q, options), axis=-1).tolist() == [0, 1]
     assert jnp.argmax(mask_options(free, q, options), axis=-1).tolist() == [0, 0]
+    with pytest.raises(ValueError, match="AgentSpec.commit"):
+        AgentSpec(architecture="hybrid3", scenario="go_straight", obs_size=24, commit=True)
+    with pytest.raises(ValueError, match="AgentSpec.commit"):
+        spec("ddqn", commit=True)
 
 
 def test_harness_rollout_replays_step_by_step(scene):

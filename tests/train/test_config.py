@@ -187,5 +187,7 @@ def test_commit_is_a_left_turn_boolean():
     assert TrainConfig(network={"commit": True}).network.commit
     with pytest.raises(ValueError, match="network.commit = true applies to the left turn"):
         TrainConfig(scenario="go_straight", network={"commit": True})
+    with pytest.raises(ValueError, match="network.commit = true needs the behavior options"):
+        TrainConfig(agent="ddqn", network={"commit": True})
     with pytest.raises(ValueError, match="NetworkConfig.commit"):
         TrainConfig(network={"commit": "yes"})

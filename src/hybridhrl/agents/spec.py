@@ -67,6 +67,9 @@ class AgentSpec:
         if self.controller not in CONTROLLERS:
             raise ValueError(f"AgentSpec.controller = {self.controller!r}; choose one of "
                              f"{list(CONTROLLERS)}")
+        if self.commit and (self.scenario != "left_turn" or self.architecture == "ddqn"):
+            raise ValueError(f"AgentSpec.commit = True applies to the left turn's option "
+                             f"agents only (got {self.architecture!r} on {self.scenario!r})")
 
     @property
     def ctrl(self) -> ControllerParams:

@@ -335,6 +335,9 @@ class TrainConfig:
         if self.network.commit and self.scenario != "left_turn":
             raise ValueError(f"{o}.network.commit = true applies to the left turn only (go "
                              "straight must leave its lane change for FOLLOW)")
+        if self.network.commit and self.agent == "ddqn":
+            raise ValueError(f"{o}.network.commit = true needs the behavior options (hybrid2 "
+                             "or hybrid3); the flat DDQN has none")
 
     def env_params(self):
         """The training world's `EnvParams`: the scenario's defaults with `env_overrides`
