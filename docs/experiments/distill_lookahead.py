@@ -74,6 +74,8 @@ class World:
         self.params = default_params("left_turn")
         self.layout = layout_of(self.params)
         self.teacher = LookaheadPlanner("left_turn")
+        # The teacher's risk of a batch of states, compiled once for every DAgger round.
+        self.risk = jax.jit(jax.vmap(lambda k, s: self.teacher.risk(k, s, self.params)))
 
     def observe(self, state, obs=None):
         """The student's input at `state` (obs: the env's observation, when at hand)."""
@@ -115,11 +117,13 @@ class Student(eqx.Module):
         return self.inner.act(key, s, obs, env_state, env_params)
 
 
+def probe(state, out, new_state, info):
+    """Recorded at every step (module-level, so one rollout compile serves every round)."""
+    return dict(state=state, option=out.option)
+
+
 def decision_states(world, policy, keys, chunk=100):
     """(states at each decision before the commit (N, ...), EpisodeRecord) of `policy`."""
-    def probe(state, out, new_state, info):
-        return dict(state=state, option=out.option)
-
     states, recs = [], []
     for i in range(0, keys.shape[0], chunk):
         rec, pr, alive = probe_rollout(world.env, policy, world.params, keys[i:i + chunk], probe)
@@ -137,7 +141,6 @@ def decision_states(world, policy, keys, chunk=100):
 
 def label(world, states, key, chunk=2048):
     """The teacher's risk of committing at each of `states` (N,), fresh futures per state."""
-    risk = jax.jit(jax.vmap(lambda k, s: world.teacher.risk(k, s, world.params)))
     n = jax.tree_util.tree_leaves(states)[0].shape[0]
     out = []
     for i in range(0, n, chunk):
@@ -145,7 +148,8 @@ def label(world, states, key, chunk=2048):
         m = min(chunk, n - i)
         part = jax.tree_util.tree_map(  # pad to one shape: one compile
             lambda a, m=m: jnp.concatenate([a, jnp.repeat(a[-1:], chunk - m, 0)]), part)
-        out.append(np.asarray(risk(jax.random.split(jax.random.fold_in(key, i), chunk), part))[:m])
+        keys = jax.random.split(jax.random.fold_in(key, i), chunk)
+        out.append(np.asarray(world.risk(keys, part))[:m])
     return np.concatenate(out)
 
 
