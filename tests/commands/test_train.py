@@ -16,6 +16,7 @@ from .conftest import expand
 
 S = ["--preset", "smoke"]
 P = ["--agent", "ppo", "--preset", "smoke"]
+D = ["--agent", "distill", "--preset", "smoke"]
 MISTAKES = [
     # options
     (["--agent", "sac"], "unknown agent 'sac'"),
@@ -123,6 +124,18 @@ MISTAKES = [
     (["--agent", "pqn", "--out", "o", "--set", "td_lambda=2"], "PQNConfig.td_lambda = 2"),
     (["--agent", "pqn", "--out", "o", "--set", "network.activation=tanh"],
      "network.activation must be 'relu'"),
+    # --agent distill (the distilled planner): its own presets and fields, the left turn only
+    (D, "--agent distill needs --out"),
+    (D + ["--out", "o", "--resume"], "--resume is not available with --agent distill"),
+    (D + ["--out", "o", "--steps", "1000"], "--steps is not available with --agent distill"),
+    (D + ["--out", "o", "--preset", "quick.json"], "with --agent distill choose one of paper"),
+    (D + ["--out", "o", "--scenario", "go-straight"], "the left turn only"),
+    (D + ["--out", "o", "--set", "rounds=0"], "DistillConfig.rounds = 0 must be an integer"),
+    (D + ["--out", "o", "--set", "taus=[0.2, 2]"], "DistillConfig.taus = [0.2, 2]"),
+    (D + ["--out", "o", "--set", "observation=eyes"], "DistillConfig.observation = 'eyes'"),
+    (D + ["--out", "o", "--set", "network.dropout=0.1"], "unknown field 'network.dropout'"),
+    (D + ["--out", "o", "--set", "futurs=4"], "unknown field 'futurs'"),
+    (D + ["--out", "{done_run}"], "already holds a training run (policy.ckpt)"),
 ]
 
 

@@ -13,7 +13,9 @@ A policy checkpoint holds the shipped networks of every training seed, leaves (S
 with a snapshot ensemble of K checkpoints per seed, (S, K, ...); `load_policy_checkpoint`
 rebuilds their shapes from the header's config (`agents.learned.spec_from_config`). A peer
 learner's run (config `agent` 'ppo' or 'pqn', `hybridhrl.train.peer`) holds every seed's
-network (`agents.ppo.PPOActor`, leaves (S, ...)).
+network (`agents.ppo.PPOActor`, leaves (S, ...)); a distilled run's (config `agent`
+'distill', `hybridhrl.train.distill`) every seed's network and threshold
+(`agents.distilled.DistilledNets`).
 """
 
 from __future__ import annotations
@@ -28,14 +30,14 @@ import equinox as eqx
 import jax
 
 from hybridhrl._io import atomic_write_bytes
-from hybridhrl.agents import ppo
+from hybridhrl.agents import distilled, ppo
 from hybridhrl.agents.learned import (
     LearnedPolicy,
     ensemble_networks,
     init_networks,
     spec_from_config,
 )
-from hybridhrl.agents.names import PEER_AGENTS
+from hybridhrl.agents.names import DISTILL_AGENT, PEER_AGENTS
 
 MAGIC = b"HYBRIDHRL-CKPT\x00\x01"
 FORMAT_VERSION = 1
@@ -169,13 +171,15 @@ def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
         raise CheckpointError(f"checkpoint {str(path)!r} is a training state (for `hybridhrl "
                               "train --resume`); evaluate the run's policy.ckpt or best.ckpt")
     config = header["config"]
-    is_ppo = config.get("agent") in PEER_AGENTS  # a peer run's networks (agents.ppo)
-    if is_ppo and ensemble:
-        raise ValueError(f"ensemble: checkpoint {str(path)!r} holds a peer learner's "
-                         f"({config['agent']}) networks; an ensemble "
-                         "averages the Q-values of a HybridHRL or DDQN checkpoint's seeds")
+    agent = config.get("agent")
+    # The module that reads a peer run's or a distilled run's networks; None: HybridHRL / DDQN.
+    module = ppo if agent in PEER_AGENTS else distilled if agent == DISTILL_AGENT else None
+    if module is not None and ensemble:
+        raise ValueError(f"ensemble: checkpoint {str(path)!r} holds a {agent} run's "
+                         "networks; an ensemble averages the Q-values of a HybridHRL or DDQN "
+                         "checkpoint's seeds")
     try:
-        like = (ppo.policy_like if is_ppo else policy_like)(config)
+        like = (module.policy_like if module else policy_like)(config)
     except (KeyError, TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {str(path)!r} has a config this version cannot "
                               f"read ({type(err).__name__}: {err})") from None
@@ -189,4 +193,4 @@ def load_policy_checkpoint(path, seed: int = 0, ensemble: bool = False):
         return LearnedPolicy(nets=ensemble_networks(members), spec=spec_from_config(config),
                              name=config["agent"], observation=config["observation"]), header
     one = seed_slice(nets, seed, seed + 1)
-    return (ppo.policy_of(config, one) if is_ppo else policy_of(config, one)), header
+    return (module.policy_of if module else policy_of)(config, one), header

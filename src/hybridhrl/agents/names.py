@@ -9,6 +9,8 @@ AGENTS = tuple(AGENT_ARCHITECTURE)
 HEURISTIC_AGENTS = ("hybrid2", "hybrid3")  # trained with the adjusted heuristic exploration
 # The peer learners (rejax on the behavior level, `train.peer`): not TrainConfig agents.
 PEER_AGENTS = ("ppo", "pqn")
+# The distilled planner (`train.distill`): the look-ahead's GO learned into the observation.
+DISTILL_AGENT = "distill"
 # The layer of a trained hierarchical agent kept when paired with the rule (`agents.layers`).
 PAIRED_LAYERS = ("behavior", "action")
 # The policies every command that takes --policy knows by name (`evaluate.policies.POLICIES`),

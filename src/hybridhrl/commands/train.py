@@ -22,7 +22,7 @@ import argparse
 import json
 from pathlib import Path
 
-from hybridhrl.agents.names import AGENTS, PEER_AGENTS
+from hybridhrl.agents.names import AGENTS, DISTILL_AGENT, PEER_AGENTS
 from hybridhrl.commands import (
     UserError,
     add_scenario_argument,
@@ -45,11 +45,15 @@ OWN_OPTIONS = {"scenario": "--scenario", "agent": "--agent", "num_seeds": "--see
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_scenario_argument(p, allow_both=False, default="left-turn")
     p.add_argument("--agent", default="hybrid2",
-                   type=choice_type(AGENTS + PEER_AGENTS, "agent"), metavar="AGENT",
+                   type=choice_type((*AGENTS, *PEER_AGENTS, DISTILL_AGENT), "agent"),
+                   metavar="AGENT",
                    help=f"one of {', '.join(AGENTS)}, or a peer learner ({', '.join(PEER_AGENTS)}"
                    "): rejax's PPO or PQN on the behavior level (needs hybridhrl[rl]; --preset "
                    "smoke, quick or paper, --steps are env steps per seed, --set fields of "
-                   "hybridhrl.train.ppo.PPOConfig or train.pqn.PQNConfig) (default: hybrid2)")
+                   "hybridhrl.train.ppo.PPOConfig or train.pqn.PQNConfig), or distill: the "
+                   "look-ahead's left-turn decision learned into the observation by DAgger "
+                   "(--preset smoke, quick or paper, --set fields of "
+                   "hybridhrl.train.distill.DistillConfig) (default: hybrid2)")
     p.add_argument("--preset", default="quick",
                    help=f"{', '.join(PRESETS)} or a path to a JSON config (default: quick)")
     p.add_argument("--seeds", type=int_in(1, 1024), default=None,
@@ -185,13 +189,7 @@ def _check_tensorboard(args) -> None:
 def run_peer_command(args) -> int:
     """`--agent ppo|pqn`: the peer learner's run (train.peer.run_peer) into --out."""
     agent = args.agent
-    for flag, given in (("--resume", args.resume), ("--reading", args.reading is not None),
-                        ("--tensorboard", args.tensorboard)):
-        if given:
-            raise UserError(f"{flag} is not available with --agent {agent} (rejax trains in "
-                            "one program: no checkpoints to resume, no curves)")
-    if args.out is None:
-        raise UserError(f"--agent {agent} needs --out (the run folder: policy.ckpt, eval.json)")
+    _refuse_options(args, "rejax trains in one program: no checkpoints to resume, no curves")
     out = check_out(args.out, None, resume=False)
     try:
         from hybridhrl.train import peer
@@ -220,16 +218,66 @@ def run_peer_command(args) -> int:
     print(f"trained {agent} on {config.scenario}: {config.num_seeds} seed(s), "
           f"{summary['env_steps_per_seed']} env steps per seed, {summary['wall_s']:.1f} s "
           f"({summary['env_steps_per_s']:,.0f} env steps/s in training)")
+    _closing_lines(summary, out)
+    return 0
+
+
+def _refuse_options(args, why: str) -> None:
+    """UserError for the options a run of --agent `args.agent` has no use for."""
+    for flag, given in (("--resume", args.resume), ("--reading", args.reading is not None),
+                        ("--tensorboard", args.tensorboard)):
+        if given:
+            raise UserError(f"{flag} is not available with --agent {args.agent} ({why})")
+    if args.out is None:
+        raise UserError(f"--agent {args.agent} needs --out (the run folder: policy.ckpt, "
+                        "eval.json)")
+
+
+def _closing_lines(summary: dict, out) -> None:
     if summary.get("final_eval"):
         print("  " + _metrics_line(summary["final_eval"], HEADLINE))
         print("  " + _metrics_line(summary["final_eval"], DETAIL))
     print(f"  results in {out}")
+
+
+def run_distill_command(args) -> int:
+    """`--agent distill`: the distilled planner's run (train.distill.run_distill) into --out."""
+    from hybridhrl.train import distill
+
+    _refuse_options(args, "the distillation trains in rounds, with no checkpoints to resume "
+                    "and no curves")
+    if args.steps is not None:
+        raise UserError("--steps is not available with --agent distill (its budget is labelled "
+                        "decisions: --set teacher_episodes=N, rounds=N, dagger_max=N)")
+    out = check_out(args.out, None, resume=False)
+    if args.preset not in distill.PRESETS:
+        raise UserError(f"--preset {args.preset!r}: with --agent distill choose one of "
+                        f"{', '.join(distill.PRESETS)}")
+    over = parse_overrides(args.set)
+    _own_option_conflicts(over, args)
+    base = distill.preset_config(args.preset, args.seeds if args.seeds is not None else 1,
+                                 scenario=args.scenario.replace("-", "_")).to_dict()
+    config = distill.config_from_dict({**base, **over, "network": {**base["network"],
+                                                                   **over.get("network", {})}})
+    from hybridhrl.evaluate.seeds import train_seed
+
+    make_dir(out)
+    summary = distill.run_distill(config, out,
+                                  seed=train_seed(0) if args.seed is None else args.seed,
+                                  final_eval=not args.no_eval,
+                                  log=(lambda *_: None) if args.no_progress else print)
+    labels = ", ".join(str(s["labels"]) for s in summary["seeds"])
+    print(f"trained distill on {config.scenario}: {config.num_seeds} seed(s), {labels} labelled "
+          f"decisions, {summary['wall_s']:.1f} s")
+    _closing_lines(summary, out)
     return 0
 
 
 def run(args) -> int:
     if args.agent in PEER_AGENTS:
         return run_peer_command(args)
+    if args.agent == DISTILL_AGENT:
+        return run_distill_command(args)
     if args.resume and args.out is None:
         raise UserError("--resume needs --out (the run folder to continue)")
     config = build_config(args)

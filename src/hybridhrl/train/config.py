@@ -23,6 +23,7 @@ from hybridhrl._io import CONFIG_DIR
 from hybridhrl.agents.names import (
     AGENT_ARCHITECTURE,
     AGENTS,
+    DISTILL_AGENT,
     HEURISTIC_AGENTS,
     PEER_AGENTS,
 )
@@ -511,8 +512,11 @@ def check_checkpoint_config(path, config: dict) -> None:
     without it."""
     from hybridhrl.agents.checkpoint import CheckpointError
 
-    if config.get("agent") in PEER_AGENTS:  # a peer learner's run (train.peer)
-        from hybridhrl.train.peer import config_from_dict
+    if config.get("agent") in (*PEER_AGENTS, DISTILL_AGENT):  # train.peer, train.distill
+        if config.get("agent") == DISTILL_AGENT:
+            from hybridhrl.train.distill import config_from_dict
+        else:
+            from hybridhrl.train.peer import config_from_dict
 
         try:
             config_from_dict(config)

@@ -274,6 +274,24 @@ def final_evaluation(program: TrainProgram, nets, out: Path | None,
     return results, ensembles
 
 
+def seed_evaluations(out: Path, scenario: str, policies, name: str,
+                     num_cases: int = NUM_TEST_CASES) -> list[dict]:
+    """The harness's result documents of `policies` (one per training seed, in order) on the
+    test cases, each written to out/eval_seed{s}.json and the first also to out/eval.json
+    (the peer learners' and the distilled planner's final files)."""
+    results = []
+    for s, policy in enumerate(policies):
+        res = evaluate_policy(scenario, policy, policy_name=name, episodes=num_cases,
+                              chunk=min(250, num_cases))
+        res.pop("records", None)
+        res["train_seed"] = s
+        atomic_write_json(out / f"eval_seed{s}.json", res)
+        results.append(res)
+    if results:
+        atomic_write_json(out / "eval.json", results[0])
+    return results
+
+
 def aggregate_evals(results: list[dict]) -> dict:
     """Mean and standard deviation over seeds of every numeric metric (None entries, e.g.
     time_to_cross without a success, are left out of that metric)."""

@@ -41,10 +41,9 @@ from hybridhrl.agents import checkpoint as ckpt
 from hybridhrl.agents.ppo import policy_of
 from hybridhrl.env.gym_registration import ENV_IDS
 from hybridhrl.env.params import OBSERVATION_MODES
-from hybridhrl.evaluate.harness import evaluate_policy
 from hybridhrl.evaluate.seeds import NUM_TEST_CASES
 from hybridhrl.scenarios.base import SCENARIO_NAMES
-from hybridhrl.train.driver import aggregate_evals
+from hybridhrl.train.driver import aggregate_evals, seed_evaluations
 
 TRAIN_WORLD = {"forced_brake_is_collision": True}  # the agents' training world (paper.json)
 PROGRESS_POINTS = 20  # progress reports per run (at most)
@@ -274,20 +273,13 @@ def run_peer(config, out_dir, *, seed: int = 0, test_cases: int = NUM_TEST_CASES
     ckpt.save(out / "policy.ckpt", actors,
               {"kind": "policy", "config": cfg, "scenario": config.scenario, "agent": agent,
                "hybridhrl": __version__, "env_steps_per_seed": steps})
-    results = []
-    for s in range(config.num_seeds if final_eval else 0):
-        one = ckpt.seed_slice(actors, s, s + 1)
-        res = evaluate_policy(config.scenario, policy_of(cfg, one), policy_name=agent,
-                              episodes=test_cases, chunk=min(250, test_cases))
-        res.pop("records", None)
-        res["train_seed"] = s
-        atomic_write_json(out / f"eval_seed{s}.json", res)
-        results.append(res)
+    seeds = range(config.num_seeds if final_eval else 0)
+    results = seed_evaluations(out, config.scenario, (policy_of(cfg, ckpt.seed_slice(
+        actors, s, s + 1)) for s in seeds), agent, test_cases)
     summary = {"config": cfg, "finished": True, "wall_s": time.perf_counter() - t0,
                "train_wall_s": train_wall, "env_steps_per_seed": steps,
                "env_steps_per_s": steps * config.num_seeds / train_wall}
     if results:
-        atomic_write_json(out / "eval.json", results[0])
         summary["final_eval"] = aggregate_evals(results)
     atomic_write_json(out / "summary.json", summary)
     summary["state"] = ts  # rejax's train state of every seed (not in summary.json)
