@@ -295,6 +295,7 @@ def train_seed_run(world: World, config: DistillConfig, key, log: Callable) -> d
     """One seed's rounds (the module docstring) from `key`: {"actor", "tau", "rounds" (one
     line of figures per round), "labels"}."""
     k_cases, k_init, k_fit, k_label = jax.random.split(key, 4)
+    t0 = time.perf_counter()
 
     def cases(r, n):  # the training cases of round r (never the test or tuning cases)
         root = jax.random.fold_in(k_cases, r)
@@ -304,7 +305,8 @@ def train_seed_run(world: World, config: DistillConfig, key, log: Callable) -> d
                                   all_decisions=False, chunk=config.chunk)
     X, y = label(world, states, jax.random.fold_in(k_label, 0), config.chunk)
     log(f"  teacher on {config.teacher_episodes} training cases: "
-        f"safe success {scores(rec)['safe_success']:.3f}; {len(y)} decisions labelled")
+        f"safe success {scores(rec)['safe_success']:.3f}; {len(y)} decisions labelled "
+        f"[{time.perf_counter() - t0:.0f} s]")
     actor, rounds = new_actor(config, k_init), []
     for r in range(1, config.rounds + 1):
         actor, loss = fit(actor, jnp.asarray(X), jnp.asarray(y), jax.random.fold_in(k_fit, r),
@@ -313,7 +315,7 @@ def train_seed_run(world: World, config: DistillConfig, key, log: Callable) -> d
         rounds.append({"round": r, "labels": len(y), "loss": float(loss), "tau": tau,
                        "tune_safe_success": {str(t): v for t, v in safe.items()}})
         log(f"  round {r}: {len(y)} labels, loss {float(loss):.4f}, tau {tau} (tuning safe "
-            f"success {safe[tau]:.3f})")
+            f"success {safe[tau]:.3f}) [{time.perf_counter() - t0:.0f} s]")
         if r == config.rounds:
             break
         student = DistilledPolicy(actor=actor, tau=jnp.float32(tau),
