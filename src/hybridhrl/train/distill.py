@@ -190,12 +190,16 @@ def _probe(state, out, new_state, info):
     return dict(state=state, option=out.option)
 
 
-def decision_states(world: World, policy, keys, *, all_decisions: bool, chunk: int):
+def decision_states(world: World, policy, keys, *, all_decisions: bool, chunk: int,
+                    progress: Callable | None = None):
     """(env states at `policy`'s decisions, stacked (N, ...); its EpisodeRecord (E,)) on the
     cases `keys`: every decision, or with `all_decisions` False those before it first took
-    the proactive option (the look-ahead's, before its commit)."""
+    the proactive option (the look-ahead's, before its commit). `progress(done, E)` is told
+    before each chunk of episodes but the first."""
     states, recs = [], []
     for i in range(0, keys.shape[0], chunk):
+        if progress is not None and i:
+            progress(i, keys.shape[0])
         rec, pr, alive = probe_rollout(world.env, policy, world.params, keys[i:i + chunk],
                                        _probe, chunk=chunk)
         opt, alive = np.asarray(pr["option"]), np.asarray(alive)
@@ -221,12 +225,15 @@ def _observe_batch(world: World, states):
     return jax.vmap(lambda s: world.env.observe(layout, s, world.params)[0])(states)
 
 
-def label(world: World, states, key, chunk: int):
+def label(world: World, states, key, chunk: int, progress: Callable | None = None):
     """(observations (N, D), the teacher's risk of GO at each of `states` (N,)): fresh futures
-    per state, `chunk` states per call (the last padded: one compile)."""
+    per state, `chunk` states per call (the last padded: one compile). `progress(done, N)` is
+    told after each call."""
     n = jax.tree_util.tree_leaves(states)[0].shape[0]
     obs, risk = [], []
     for i in range(0, n, chunk):
+        if progress is not None and i:
+            progress(i, n)
         m = min(chunk, n - i)
         part = jax.tree_util.tree_map(
             lambda a, i=i, m=m: jnp.concatenate([a[i:i + m], jnp.repeat(a[i + m - 1:i + m],
@@ -297,16 +304,30 @@ def train_seed_run(world: World, config: DistillConfig, key, log: Callable) -> d
     k_cases, k_init, k_fit, k_label = jax.random.split(key, 4)
     t0 = time.perf_counter()
 
+    def progress(what: str) -> Callable[[int, int], None]:
+        """A phase's progress line about every 20 % (phases of 5 chunks or more)."""
+        told = [0]  # the fifth of the phase last reported
+
+        def tell(done: int, total: int) -> None:
+            fifth = 5 * done // total
+            if total >= 5 * config.chunk and fifth > told[0]:
+                told[0] = fifth
+                log(f"    {what}: {done} of {total} [{time.perf_counter() - t0:.0f} s]")
+
+        return tell
+
     def cases(r, n):  # the training cases of round r (never the test or tuning cases)
         root = jax.random.fold_in(k_cases, r)
         return jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.arange(n))
 
     states, rec = decision_states(world, world.teacher, cases(0, config.teacher_episodes),
-                                  all_decisions=False, chunk=config.chunk)
-    X, y = label(world, states, jax.random.fold_in(k_label, 0), config.chunk)
-    log(f"  teacher on {config.teacher_episodes} training cases: "
-        f"safe success {scores(rec)['safe_success']:.3f}; {len(y)} decisions labelled "
+                                  all_decisions=False, chunk=config.chunk,
+                                  progress=progress("teacher's cases"))
+    log(f"  teacher on {config.teacher_episodes} training cases: safe success "
+        f"{scores(rec)['safe_success']:.3f}; labelling its {len(states.ego.x)} decisions "
         f"[{time.perf_counter() - t0:.0f} s]")
+    X, y = label(world, states, jax.random.fold_in(k_label, 0), config.chunk,
+                 progress("labels"))
     actor, rounds = new_actor(config, k_init), []
     for r in range(1, config.rounds + 1):
         actor, loss = fit(actor, jnp.asarray(X), jnp.asarray(y), jax.random.fold_in(k_fit, r),
@@ -321,11 +342,13 @@ def train_seed_run(world: World, config: DistillConfig, key, log: Callable) -> d
         student = DistilledPolicy(actor=actor, tau=jnp.float32(tau),
                                   observation=config.observation)
         new, _ = decision_states(world, student, cases(r, config.dagger_episodes),
-                                 all_decisions=True, chunk=config.chunk)
+                                 all_decisions=True, chunk=config.chunk,
+                                 progress=progress("student's cases"))
         n = len(new.ego.x)
         pick = np.asarray(jax.random.permutation(jax.random.fold_in(k_cases, 10_000 + r), n))
         new = jax.tree_util.tree_map(lambda a, p=pick[:config.dagger_max]: a[p], new)
-        X_new, y_new = label(world, new, jax.random.fold_in(k_label, r), config.chunk)
+        X_new, y_new = label(world, new, jax.random.fold_in(k_label, r), config.chunk,
+                             progress("labels"))
         X, y = np.concatenate([X, X_new]), np.concatenate([y, y_new])
     return {"actor": actor, "tau": tau, "rounds": rounds, "labels": len(y)}
 
