@@ -119,6 +119,7 @@ MISTAKES = [
     (P + ["--out", "o", "--set", "learning_rate=-1"], "PPOConfig.learning_rate = -1"),
     (P + ["--out", "o", "--set", "network.dropout=0.1"], "unknown field 'network.dropout'"),
     (P + ["--out", "o", "--set", "gama=0.9"], "unknown field 'gama'"),
+    (P + ["--out", "o", "--set", "network=5"], "--set network=5: network must be an object"),
     (P + ["--out", "{done_run}"], "already holds a training run (policy.ckpt)"),
     (["--agent", "pqn", "--preset", "smoke"], "--agent pqn needs --out"),
     (["--agent", "pqn", "--out", "o", "--set", "td_lambda=2"], "PQNConfig.td_lambda = 2"),
@@ -135,6 +136,7 @@ MISTAKES = [
     (D + ["--out", "o", "--set", "observation=eyes"], "DistillConfig.observation = 'eyes'"),
     (D + ["--out", "o", "--set", "network.dropout=0.1"], "unknown field 'network.dropout'"),
     (D + ["--out", "o", "--set", "futurs=4"], "unknown field 'futurs'"),
+    (D + ["--out", "o", "--set", "network=[8]"], "--set network=[8]: network must be an object"),
     (D + ["--out", "{done_run}"], "already holds a training run (policy.ckpt)"),
 ]
 

@@ -207,8 +207,7 @@ def run_peer_command(args) -> int:
                               args.seeds if args.seeds is not None else 1).to_dict()
     if args.steps is not None:
         over["total_steps"] = args.steps
-    config = peer.config_from_dict({**base, **over, "network": {**base["network"],
-                                                                **over.get("network", {})}})
+    config = peer.config_from_dict(with_overrides(base, over))
     from hybridhrl.evaluate.seeds import train_seed
 
     make_dir(out)
@@ -220,6 +219,16 @@ def run_peer_command(args) -> int:
           f"({summary['env_steps_per_s']:,.0f} env steps/s in training)")
     _closing_lines(summary, out)
     return 0
+
+
+def with_overrides(base: dict, over: dict) -> dict:
+    """A peer or distilled run's header config `base` with the --set fields `over`, the
+    `network` group merged key by key (UserError when --set gives it as a non-object)."""
+    network = over.get("network", {})
+    if not isinstance(network, dict):
+        raise UserError(f"--set network={json.dumps(network)}: network must be an object, e.g. "
+                        "--set network.hidden=[64,64]")
+    return {**base, **over, "network": {**base["network"], **network}}
 
 
 def _refuse_options(args, why: str) -> None:
@@ -257,8 +266,7 @@ def run_distill_command(args) -> int:
     _own_option_conflicts(over, args)
     base = distill.preset_config(args.preset, args.seeds if args.seeds is not None else 1,
                                  scenario=args.scenario.replace("-", "_")).to_dict()
-    config = distill.config_from_dict({**base, **over, "network": {**base["network"],
-                                                                   **over.get("network", {})}})
+    config = distill.config_from_dict(with_overrides(base, over))
     from hybridhrl.evaluate.seeds import train_seed
 
     make_dir(out)
