@@ -37,14 +37,14 @@ import numpy as np
 import optax
 
 from hybridhrl.agents.lookahead import LookaheadPlanner
-from hybridhrl.control.options import CONSERVATIVE
 from hybridhrl.env.env import IntersectionEnv
 from hybridhrl.env.params import default_params
 from hybridhrl.evaluate.metrics import summarize
-from hybridhrl.evaluate.rollout import case_keys, probe_rollout, rollout
+from hybridhrl.evaluate.rollout import case_keys, rollout
 from hybridhrl.evaluate.seeds import TUNE_SEED
 from hybridhrl.scenarios.base import layout_of
 from hybridhrl.sim.vehicles import vehicle_poses
+from hybridhrl.train import distill
 
 TAUS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6)  # commit thresholds on the predicted risk
 DAGGER_EPISODES, DAGGER_MAX = 200, 6000
@@ -117,26 +117,11 @@ class Student(eqx.Module):
         return self.inner.act(key, s, obs, env_state, env_params)
 
 
-def probe(state, out, new_state, info):
-    """Recorded at every step (module-level, so one rollout compile serves every round)."""
-    return dict(state=state, option=out.option)
-
-
 def decision_states(world, policy, keys, chunk=100):
-    """(states at each decision before the commit (N, ...), EpisodeRecord) of `policy`."""
-    states, recs = [], []
-    for i in range(0, keys.shape[0], chunk):
-        rec, pr, alive = probe_rollout(world.env, policy, world.params, keys[i:i + chunk], probe)
-        opt, alive = np.asarray(pr["option"]), np.asarray(alive)
-        before = np.concatenate([np.full_like(opt[:, :1], CONSERVATIVE), opt[:, :-1]], axis=1)
-        t = np.arange(opt.shape[1])[None, :]
-        m = alive & (t % policy.decision_every == 0)
-        if getattr(policy, "commit", True):
-            m = m & (before == CONSERVATIVE)
-        states.append(jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[m], pr["state"]))
-        recs.append(jax.tree_util.tree_map(np.asarray, rec))
-    cat = lambda *a: np.concatenate(a)  # noqa: E731
-    return jax.tree_util.tree_map(cat, *states), jax.tree_util.tree_map(cat, *recs)
+    """(states at each decision before the commit (N, ...), EpisodeRecord) of `policy`: every
+    decision of a student that may abort (the package's `train.distill.decision_states`)."""
+    return distill.decision_states(world, policy, keys, chunk=chunk,
+                                   all_decisions=not getattr(policy, "commit", True))
 
 
 def label(world, states, key, chunk=2048):
